@@ -1,0 +1,185 @@
+//! The metric-depth reference (the paper's MorphEyes): potential-field obstacle avoidance in a
+//! receding horizon toward the nearest free space, on ground-truth depth. Each frame it checks
+//! candidate directions for a swept sphere of `safety_radius_m`, picks the one that is both
+//! open and close to the goal direction, adds repulsion from points nearer than
+//! `repulsion_distance_m`, and flies it. Moving objects are found by comparing the depth with
+//! the previous frame moved by the known ego-motion; one on a collision course triggers the
+//! same dodge manoeuvre MinNav uses, aimed away from the closest approach.
+
+use crate::config::{BaselineConfig, DodgeConfig};
+use crate::control::dodge::DodgePlanner;
+use crate::control::setpoint::{Setpoint, SetpointFrame, Yaw};
+use crate::control::{Geofence, Goal, VehicleState};
+use crate::sim::render::Frame;
+use nalgebra::{Point3, Vector3};
+
+/// Pixel stride when turning a depth image into points.
+const STRIDE: usize = 3;
+
+pub struct DepthPlanner {
+    cfg: BaselineConfig,
+    _dodge_cfg: DodgeConfig,
+    goal: Goal,
+    velocity: Vector3<f64>,
+    planned_at: f64,
+    prev: Option<Frame>,
+    prev_moving: Option<(f64, Point3<f64>)>,
+}
+
+impl DepthPlanner {
+    pub fn new(cfg: BaselineConfig, dodge_cfg: DodgeConfig, goal: Goal) -> Self {
+        Self {
+            cfg,
+            _dodge_cfg: dodge_cfg,
+            goal,
+            velocity: Vector3::zeros(),
+            planned_at: f64::NEG_INFINITY,
+            prev: None,
+            prev_moving: None,
+        }
+    }
+
+    /// World points seen in a depth frame (strided).
+    fn points(frame: &Frame) -> Vec<Point3<f64>> {
+        let k = &frame.intrinsics;
+        let rot = frame.pose.rot_world_from_camera();
+        let mut out = Vec::new();
+        for r in (STRIDE / 2..k.height).step_by(STRIDE) {
+            for c in (STRIDE / 2..k.width).step_by(STRIDE) {
+                let z = frame.depth[r * k.width + c] as f64;
+                if !z.is_finite() {
+                    continue;
+                }
+                let n = k.normalise(c as f64 + 0.5, r as f64 + 0.5);
+                out.push(frame.pose.position_ned_m + rot * Vector3::new(n.x * z, n.y * z, z));
+            }
+        }
+        out
+    }
+
+    /// Centroid of points that were not there in the previous frame (moved into view).
+    fn moving_centroid(&self, frame: &Frame, pts: &[Point3<f64>]) -> Option<Point3<f64>> {
+        let prev = self.prev.as_ref()?;
+        let k = &prev.intrinsics;
+        let rot_inv = prev.pose.rot_world_from_camera().inverse();
+        let mut sum = Vector3::zeros();
+        let mut n = 0usize;
+        for q in pts {
+            let pc = rot_inv * (q - prev.pose.position_ned_m);
+            let Some(px) = k.project(&pc) else { continue };
+            if px.x < 0.0 || px.y < 0.0 || px.x >= k.width as f64 || px.y >= k.height as f64 {
+                continue;
+            }
+            let zp = prev.depth[px.y as usize * k.width + px.x as usize] as f64;
+            if zp > pc.z + self.cfg.motion_tolerance_m + 0.02 * pc.z {
+                sum += q.coords;
+                n += 1;
+            }
+        }
+        let _ = frame;
+        (n >= 3).then(|| Point3::from(sum / n as f64))
+    }
+
+    /// Plan from a new depth frame (delivered after the perception latency).
+    pub fn observe(&mut self, now: f64, frame: &Frame, state: &VehicleState, dodge: &mut DodgePlanner, fence: &Geofence) {
+        let pts = Self::points(frame);
+        let o = state.position_ned_m;
+        // Moving obstacles.
+        let moving = self.moving_centroid(frame, &pts);
+        if let (Some(c), Some((t0, c0))) = (moving, self.prev_moving) {
+            let dtm = frame.t - t0;
+            if dtm > 1e-6 {
+                let v_obj = (c - c0) / dtm;
+                let r = c - o;
+                let w = v_obj - state.velocity_ned_m_s;
+                let w2 = w.norm_squared();
+                if w2 > 0.25 {
+                    let tca = -r.dot(&w) / w2;
+                    let miss = r + w * tca;
+                    if tca > 0.0
+                        && tca < self.cfg.dodge_time_to_contact_s
+                        && miss.norm() < self.cfg.dodge_miss_distance_m
+                        && dodge.active().is_none()
+                    {
+                        let mut dir = -miss;
+                        if dir.norm() < 0.05 {
+                            dir = Vector3::new(0.0, 0.0, -1.0).cross(&w).cross(&w);
+                        }
+                        // Only across the obstacle's motion.
+                        let across = dir - w * (dir.dot(&w) / w2);
+                        let d = dodge.choose_ned(across.normalize(), state, fence);
+                        dodge.start_ned(now, d);
+                    }
+                }
+            }
+        }
+        self.prev_moving = moving.map(|c| (frame.t, c));
+        // Receding horizon: best open direction near the goal direction.
+        let h = self.cfg.horizon_m;
+        let rs = self.cfg.safety_radius_m;
+        let goal_dir = Vector3::new(self.goal.heading_rad.cos(), self.goal.heading_rad.sin(), 0.0);
+        let mut best: Option<(f64, Vector3<f64>, f64)> = None;
+        for yaw_deg in (-35..=35).step_by(5) {
+            for pitch_deg in (-25..=25).step_by(5) {
+                let (yaw, pitch) = ((yaw_deg as f64).to_radians(), (pitch_deg as f64).to_radians());
+                let hd = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), self.goal.heading_rad + yaw) * Vector3::x();
+                let d = Vector3::new(hd.x * pitch.cos(), hd.y * pitch.cos(), -pitch.sin());
+                let mut free = h;
+                for q in &pts {
+                    let rel = q - o;
+                    let s = rel.dot(&d);
+                    if s <= 0.0 || s - rs > free {
+                        continue;
+                    }
+                    let perp2 = rel.norm_squared() - s * s;
+                    if perp2 < rs * rs {
+                        free = free.min((s - (rs * rs - perp2).sqrt()).max(0.0));
+                    }
+                }
+                // Stay in the altitude band the corridor leaves.
+                let end_alt = -(o.z + d.z * free.min(1.5));
+                let alt_pen = if !(0.6..=fence_height(fence) - 0.6).contains(&end_alt) {
+                    0.5
+                } else {
+                    0.0
+                };
+                let ang = d.dot(&goal_dir).clamp(-1.0, 1.0).acos();
+                let score = free / h - self.cfg.heading_cost_per_rad * ang - alt_pen;
+                if best.is_none_or(|b| score > b.0) {
+                    best = Some((score, d, free));
+                }
+            }
+        }
+        let (_, d, free) = best.expect("candidates");
+        let speed = self.cfg.cruise_speed_m_s * ((free - 0.2) / 1.0).clamp(0.15, 1.0);
+        let mut v = d * speed;
+        // Potential-field repulsion from what is close.
+        let d0 = self.cfg.repulsion_distance_m;
+        for q in &pts {
+            let rel = o - q;
+            let dist = rel.norm();
+            if dist < d0 && dist > 1e-3 {
+                v += rel / dist * self.cfg.repulsion_gain_m2_s * (1.0 / dist - 1.0 / d0) / (dist * dist) * (STRIDE * STRIDE) as f64 / 9.0;
+            }
+        }
+        let n = v.norm();
+        if n > self.cfg.cruise_speed_m_s * 1.5 {
+            v *= self.cfg.cruise_speed_m_s * 1.5 / n;
+        }
+        self.velocity = v;
+        self.planned_at = now;
+        self.prev = Some(frame.clone());
+    }
+
+    /// The current setpoint: the planned velocity, facing the goal; hover if the plan is old.
+    pub fn command(&mut self, now: f64, state: &VehicleState) -> Setpoint {
+        if self.goal.reached(&state.position_ned_m) || now - self.planned_at > 0.5 {
+            return Setpoint::hover(now);
+        }
+        Setpoint::velocity(now, SetpointFrame::LocalNed, self.velocity, Yaw::Angle(self.goal.heading_rad))
+    }
+}
+
+fn fence_height(f: &Geofence) -> f64 {
+    -f.min.z
+}

@@ -1,0 +1,399 @@
+//! Typed configuration (`config/default.toml`). Every threshold and gain has its unit in its
+//! name. Unknown keys are errors, and [`Config::validate`] names the key and the fix.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config file {path}: {source}. Fix: pass an existing file with --config (the default is config/default.toml)")]
+    Read { path: String, source: std::io::Error },
+    #[error("config file {path} is not valid: {message}. Fix: compare with config/default.toml (keys are case-sensitive; unknown keys are rejected)")]
+    Parse { path: String, message: String },
+    #[error("config key `{key}` = {value} is invalid: {fix}")]
+    Invalid { key: &'static str, value: String, fix: String },
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub camera: CameraConfig,
+    pub vehicle: VehicleConfig,
+    pub sim: SimConfig,
+    pub flow: FlowConfig,
+    pub free_space: FreeSpaceConfig,
+    pub detector: DetectorConfig,
+    pub navigator: NavigatorConfig,
+    pub dodge: DodgeConfig,
+    pub supervisor: SupervisorConfig,
+    pub baseline: BaselineConfig,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Sensor resolution (OV9281: 640 x 480).
+    pub width_px: usize,
+    pub height_px: usize,
+    /// Horizontal field of view.
+    pub hfov_deg: f64,
+    /// Frame rate used by perception.
+    pub rate_hz: f64,
+    /// Monochrome sensor: render / capture one channel.
+    pub grayscale: bool,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleConfig {
+    /// Collision sphere radius: 210 mm wheelbase with props.
+    pub collision_radius_m: f64,
+    pub max_speed_m_s: f64,
+    pub max_accel_m_s2: f64,
+    pub max_jerk_m_s3: f64,
+    /// First-order lag between commanded and achieved acceleration.
+    pub response_time_constant_s: f64,
+    /// Position-error to velocity gain (ArduCopter PSC_POSXY_P).
+    pub position_gain_1_s: f64,
+    /// Velocity-error to acceleration gain (ArduCopter PSC_VELXY_P).
+    pub velocity_gain_1_s: f64,
+    pub max_yaw_rate_deg_s: f64,
+    pub yaw_gain_1_s: f64,
+    /// Velocity / acceleration targets older than this are dropped (ArduCopter GUID_TIMEOUT).
+    pub guided_timeout_s: f64,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    pub physics_rate_hz: f64,
+    pub time_limit_s: f64,
+    /// Resolution the simulator renders for perception (the flow network's input size).
+    pub render_width_px: usize,
+    pub render_height_px: usize,
+    /// Modelled delay from frame capture to a percept being available (inference + transfer).
+    pub perception_latency_s: f64,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FlowConfig {
+    /// Oracle: sigma where nothing is wrong.
+    pub oracle_base_sigma_px: f64,
+    /// Oracle: sigma on occluded / out-of-view pixels.
+    pub oracle_occlusion_sigma_px: f64,
+    /// Oracle: sigma per pixel of flow jump to a neighbour (motion boundaries).
+    pub oracle_boundary_gain: f64,
+    /// DIS preset: "ultrafast", "fast" or "medium".
+    pub dis_preset: String,
+    /// DIS: sigma per pixel of forward-backward inconsistency.
+    pub dis_fb_gain: f64,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FreeSpaceConfig {
+    /// A pixel is free when its flow implies a depth beyond this, given the lateral speed.
+    pub clear_distance_m: f64,
+    /// Flow with sigma above this is unreliable and is not counted as free.
+    pub max_sigma_px: f64,
+    /// Smallest free region that counts, as a fraction of the image.
+    pub min_area_fraction: f64,
+    /// Lateral speed below which flow magnitude says nothing about depth.
+    pub min_lateral_speed_m_s: f64,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// Angular flow rate above which a pixel may belong to a moving obstacle.
+    pub min_flow_rad_s: f64,
+    /// Uncertainty above which a pixel may belong to a moving obstacle.
+    pub min_sigma_px: f64,
+    /// Smallest candidate blob, fraction of the image.
+    pub min_area_fraction: f64,
+    /// Consecutive frames a candidate must persist (paper: 2).
+    pub consecutive_frames: u32,
+    /// Candidates in consecutive frames must lie within this image distance (normalised units).
+    pub max_jump_norm: f64,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NavigatorConfig {
+    /// Exploratory diagonal speed, camera x (right) and y (down) components (paper V^E).
+    pub explore_speed_x_m_s: f64,
+    pub explore_speed_y_m_s: f64,
+    /// Exploration period tau_E.
+    pub explore_duration_s: f64,
+    /// Alignment gains K_p (speed per unit of normalised image offset) and period tau_F.
+    pub align_gain_x_m_s: f64,
+    pub align_gain_y_m_s: f64,
+    pub align_duration_s: f64,
+    pub align_max_speed_m_s: f64,
+    /// Heading PID on the goal direction.
+    pub heading_kp_1_s: f64,
+    pub heading_ki_1_s2: f64,
+    pub heading_kd: f64,
+    pub heading_tolerance_deg: f64,
+    /// Forward move toward the goal (paper: tau seconds at this speed).
+    pub forward_speed_m_s: f64,
+    pub forward_duration_s: f64,
+    /// Before exploring, wait until the vehicle slows below this.
+    pub settle_speed_m_s: f64,
+    pub settle_timeout_s: f64,
+    /// Altitude band the alignment keeps to.
+    pub min_altitude_m: f64,
+    pub max_altitude_m: f64,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DodgeConfig {
+    pub accel_m_s2: f64,
+    pub duration_s: f64,
+    /// After the push, brake to zero velocity for this long before navigation resumes.
+    pub brake_s: f64,
+    /// Keep this far from the corridor's nets, floor and ceiling when choosing the direction.
+    pub boundary_margin_m: f64,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// A command older than this is stale and replaced by hover.
+    pub max_command_age_s: f64,
+    pub max_speed_m_s: f64,
+    pub max_accel_m_s2: f64,
+    /// Velocity toward a geofence face within this distance is removed.
+    pub geofence_margin_m: f64,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BaselineConfig {
+    pub cruise_speed_m_s: f64,
+    /// Safety radius of the swept corridor checked along each candidate direction.
+    pub safety_radius_m: f64,
+    /// Receding-horizon length.
+    pub horizon_m: f64,
+    /// Potential-field repulsion range and gain.
+    pub repulsion_distance_m: f64,
+    pub repulsion_gain_m2_s: f64,
+    /// Cost per radian of deviation from the goal direction.
+    pub heading_cost_per_rad: f64,
+    /// Depth increase (moving-object test) tolerance.
+    pub motion_tolerance_m: f64,
+    /// Dodge when a moving object's predicted miss distance is below this.
+    pub dodge_miss_distance_m: f64,
+    pub dodge_time_to_contact_s: f64,
+}
+
+impl Config {
+    pub fn from_toml_str(text: &str, path: &str) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_string(),
+            message: e.to_string().trim().replace('\n', " "),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The shipped defaults (`config/default.toml`, compiled in).
+    pub fn default_config() -> Self {
+        Self::from_toml_str(include_str!("../config/default.toml"), "config/default.toml").expect("config/default.toml is valid")
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fn pos(key: &'static str, v: f64) -> Result<(), ConfigError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid {
+                    key,
+                    value: v.to_string(),
+                    fix: "must be a finite number > 0".into(),
+                })
+            }
+        }
+        fn nonneg(key: &'static str, v: f64) -> Result<(), ConfigError> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid {
+                    key,
+                    value: v.to_string(),
+                    fix: "must be a finite number >= 0".into(),
+                })
+            }
+        }
+        fn range(key: &'static str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid {
+                    key,
+                    value: v.to_string(),
+                    fix: format!("must lie in [{lo}, {hi}]"),
+                })
+            }
+        }
+        fn size(key: &'static str, v: usize) -> Result<(), ConfigError> {
+            if (16..=4096).contains(&v) {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid {
+                    key,
+                    value: v.to_string(),
+                    fix: "must be a pixel count in [16, 4096]".into(),
+                })
+            }
+        }
+        let c = &self.camera;
+        size("camera.width_px", c.width_px)?;
+        size("camera.height_px", c.height_px)?;
+        range("camera.hfov_deg", c.hfov_deg, 10.0, 170.0)?;
+        range("camera.rate_hz", c.rate_hz, 1.0, 500.0)?;
+        let v = &self.vehicle;
+        range("vehicle.collision_radius_m", v.collision_radius_m, 0.01, 2.0)?;
+        pos("vehicle.max_speed_m_s", v.max_speed_m_s)?;
+        pos("vehicle.max_accel_m_s2", v.max_accel_m_s2)?;
+        pos("vehicle.max_jerk_m_s3", v.max_jerk_m_s3)?;
+        pos("vehicle.response_time_constant_s", v.response_time_constant_s)?;
+        pos("vehicle.position_gain_1_s", v.position_gain_1_s)?;
+        pos("vehicle.velocity_gain_1_s", v.velocity_gain_1_s)?;
+        pos("vehicle.max_yaw_rate_deg_s", v.max_yaw_rate_deg_s)?;
+        pos("vehicle.yaw_gain_1_s", v.yaw_gain_1_s)?;
+        pos("vehicle.guided_timeout_s", v.guided_timeout_s)?;
+        let s = &self.sim;
+        range("sim.physics_rate_hz", s.physics_rate_hz, 20.0, 2000.0)?;
+        if s.physics_rate_hz < self.camera.rate_hz {
+            return Err(ConfigError::Invalid {
+                key: "sim.physics_rate_hz",
+                value: s.physics_rate_hz.to_string(),
+                fix: format!("must be at least camera.rate_hz ({})", self.camera.rate_hz),
+            });
+        }
+        pos("sim.time_limit_s", s.time_limit_s)?;
+        size("sim.render_width_px", s.render_width_px)?;
+        size("sim.render_height_px", s.render_height_px)?;
+        nonneg("sim.perception_latency_s", s.perception_latency_s)?;
+        let f = &self.flow;
+        pos("flow.oracle_base_sigma_px", f.oracle_base_sigma_px)?;
+        pos("flow.oracle_occlusion_sigma_px", f.oracle_occlusion_sigma_px)?;
+        nonneg("flow.oracle_boundary_gain", f.oracle_boundary_gain)?;
+        pos("flow.dis_fb_gain", f.dis_fb_gain)?;
+        if !["ultrafast", "fast", "medium"].contains(&f.dis_preset.as_str()) {
+            return Err(ConfigError::Invalid {
+                key: "flow.dis_preset",
+                value: format!("{:?}", f.dis_preset),
+                fix: "must be \"ultrafast\", \"fast\" or \"medium\"".into(),
+            });
+        }
+        let fs = &self.free_space;
+        pos("free_space.clear_distance_m", fs.clear_distance_m)?;
+        pos("free_space.max_sigma_px", fs.max_sigma_px)?;
+        range("free_space.min_area_fraction", fs.min_area_fraction, 0.0, 1.0)?;
+        pos("free_space.min_lateral_speed_m_s", fs.min_lateral_speed_m_s)?;
+        let d = &self.detector;
+        pos("detector.min_flow_rad_s", d.min_flow_rad_s)?;
+        pos("detector.min_sigma_px", d.min_sigma_px)?;
+        range("detector.min_area_fraction", d.min_area_fraction, 0.0, 1.0)?;
+        range("detector.consecutive_frames", d.consecutive_frames as f64, 1.0, 10.0)?;
+        pos("detector.max_jump_norm", d.max_jump_norm)?;
+        let n = &self.navigator;
+        nonneg("navigator.explore_speed_x_m_s", n.explore_speed_x_m_s)?;
+        nonneg("navigator.explore_speed_y_m_s", n.explore_speed_y_m_s)?;
+        pos("navigator.explore_duration_s", n.explore_duration_s)?;
+        pos("navigator.align_gain_x_m_s", n.align_gain_x_m_s)?;
+        nonneg("navigator.align_gain_y_m_s", n.align_gain_y_m_s)?;
+        pos("navigator.align_duration_s", n.align_duration_s)?;
+        pos("navigator.align_max_speed_m_s", n.align_max_speed_m_s)?;
+        pos("navigator.heading_kp_1_s", n.heading_kp_1_s)?;
+        nonneg("navigator.heading_ki_1_s2", n.heading_ki_1_s2)?;
+        nonneg("navigator.heading_kd", n.heading_kd)?;
+        pos("navigator.heading_tolerance_deg", n.heading_tolerance_deg)?;
+        pos("navigator.forward_speed_m_s", n.forward_speed_m_s)?;
+        pos("navigator.forward_duration_s", n.forward_duration_s)?;
+        pos("navigator.settle_speed_m_s", n.settle_speed_m_s)?;
+        pos("navigator.settle_timeout_s", n.settle_timeout_s)?;
+        pos("navigator.min_altitude_m", n.min_altitude_m)?;
+        if n.max_altitude_m <= n.min_altitude_m {
+            return Err(ConfigError::Invalid {
+                key: "navigator.max_altitude_m",
+                value: n.max_altitude_m.to_string(),
+                fix: format!("must exceed navigator.min_altitude_m ({})", n.min_altitude_m),
+            });
+        }
+        let dg = &self.dodge;
+        pos("dodge.accel_m_s2", dg.accel_m_s2)?;
+        pos("dodge.duration_s", dg.duration_s)?;
+        nonneg("dodge.brake_s", dg.brake_s)?;
+        nonneg("dodge.boundary_margin_m", dg.boundary_margin_m)?;
+        let sv = &self.supervisor;
+        pos("supervisor.max_command_age_s", sv.max_command_age_s)?;
+        pos("supervisor.max_speed_m_s", sv.max_speed_m_s)?;
+        pos("supervisor.max_accel_m_s2", sv.max_accel_m_s2)?;
+        nonneg("supervisor.geofence_margin_m", sv.geofence_margin_m)?;
+        if dg.accel_m_s2 > sv.max_accel_m_s2 {
+            return Err(ConfigError::Invalid {
+                key: "dodge.accel_m_s2",
+                value: dg.accel_m_s2.to_string(),
+                fix: format!(
+                    "must not exceed supervisor.max_accel_m_s2 ({}), or the supervisor rejects every dodge",
+                    sv.max_accel_m_s2
+                ),
+            });
+        }
+        let b = &self.baseline;
+        pos("baseline.cruise_speed_m_s", b.cruise_speed_m_s)?;
+        pos("baseline.safety_radius_m", b.safety_radius_m)?;
+        pos("baseline.horizon_m", b.horizon_m)?;
+        pos("baseline.repulsion_distance_m", b.repulsion_distance_m)?;
+        nonneg("baseline.repulsion_gain_m2_s", b.repulsion_gain_m2_s)?;
+        nonneg("baseline.heading_cost_per_rad", b.heading_cost_per_rad)?;
+        pos("baseline.motion_tolerance_m", b.motion_tolerance_m)?;
+        pos("baseline.dodge_miss_distance_m", b.dodge_miss_distance_m)?;
+        pos("baseline.dodge_time_to_contact_s", b.dodge_time_to_contact_s)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_config_is_valid() {
+        let c = Config::default_config();
+        assert_eq!(c.camera.width_px, 640);
+    }
+
+    #[test]
+    fn unknown_key_is_rejected_with_its_name() {
+        let text = include_str!("../config/default.toml").replace("[camera]", "[camera]\nwidht_px = 3");
+        let e = Config::from_toml_str(&text, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("widht_px"), "{e}");
+    }
+
+    #[test]
+    fn invalid_value_names_key_and_fix() {
+        let text = include_str!("../config/default.toml").replace("clear_distance_m = ", "clear_distance_m = -1.0 #");
+        let e = Config::from_toml_str(&text, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("free_space.clear_distance_m") && e.contains("> 0"), "{e}");
+    }
+
+    #[test]
+    fn missing_file_says_how_to_fix() {
+        let e = Config::load(Path::new("/nonexistent/minnav.toml")).unwrap_err().to_string();
+        assert!(e.contains("--config"), "{e}");
+    }
+}

@@ -1,0 +1,132 @@
+//! Dodge planner (paper Sec. III-B, direction as in EVDodgeNet): on a threat, accelerate in the
+//! camera's x-y plane across the obstacle's image motion, on the side away from where it is;
+//! then brake to a hover. Directions that would leave the corridor are flipped.
+
+use super::setpoint::{Setpoint, SetpointFrame, Yaw};
+use super::{Geofence, VehicleState};
+use crate::config::DodgeConfig;
+use crate::perception::detector::Threat;
+use nalgebra::{Vector2, Vector3};
+
+/// Unit dodge direction in the image plane (camera x right, y down) for an obstacle at image
+/// position `centre` moving with image velocity `motion`.
+pub fn image_direction(centre: &Vector2<f64>, motion: &Vector2<f64>) -> Vector2<f64> {
+    let away = if centre.norm() > 1e-6 {
+        -centre.normalize()
+    } else {
+        Vector2::new(0.0, -1.0)
+    };
+    if motion.norm() < 1e-6 {
+        return away;
+    }
+    let perp = Vector2::new(-motion.y, motion.x).normalize();
+    if perp.dot(&away) >= 0.0 {
+        perp
+    } else {
+        -perp
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Manoeuvre {
+    pub start: f64,
+    /// Unit direction in local NED.
+    pub direction_ned: [f64; 3],
+}
+
+#[derive(Clone, Debug)]
+pub struct DodgePlanner {
+    cfg: DodgeConfig,
+    active: Option<Manoeuvre>,
+    /// Dodges started so far.
+    pub count: u32,
+}
+
+impl DodgePlanner {
+    pub fn new(cfg: DodgeConfig) -> Self {
+        Self {
+            cfg,
+            active: None,
+            count: 0,
+        }
+    }
+
+    pub fn active(&self) -> Option<Manoeuvre> {
+        self.active
+    }
+
+    /// Turn an image-plane direction into NED for the current attitude, flipping it if the
+    /// manoeuvre would end within `boundary_margin_m` of the geofence.
+    pub fn plan_ned(&self, dir_img: Vector2<f64>, state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
+        let rot = state.pose().rot_world_from_camera();
+        self.choose_ned((rot * Vector3::new(dir_img.x, dir_img.y, 0.0)).normalize(), state, fence)
+    }
+
+    /// `a` or its opposite: `a` unless it ends the manoeuvre too near the geofence and the
+    /// opposite is better.
+    pub fn choose_ned(&self, a: Vector3<f64>, state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
+        let t = self.cfg.duration_s + self.cfg.brake_s;
+        // Push at constant acceleration, then brake roughly linearly to rest.
+        let reach = 0.5 * self.cfg.accel_m_s2 * self.cfg.duration_s * (self.cfg.duration_s + self.cfg.brake_s);
+        let end = |v: &Vector3<f64>| state.position_ned_m + state.velocity_ned_m_s * t * 0.5 + v * reach;
+        let b = -a;
+        let (ma, mb) = (fence.margin(&end(&a)), fence.margin(&end(&b)));
+        if ma >= self.cfg.boundary_margin_m || ma >= mb {
+            a
+        } else {
+            b
+        }
+    }
+
+    /// A new threat starts (or restarts) a manoeuvre.
+    pub fn on_threat(&mut self, now: f64, threat: &Threat, state: &VehicleState, fence: &Geofence) {
+        if let Some(m) = self.active {
+            if now - m.start < self.cfg.duration_s {
+                return; // already pushing
+            }
+        }
+        let d = self.plan_ned(image_direction(&threat.centre, &threat.image_velocity), state, fence);
+        self.start_ned(now, d);
+    }
+
+    /// Start a manoeuvre in a given NED direction (used by the depth baseline too).
+    pub fn start_ned(&mut self, now: f64, direction: Vector3<f64>) {
+        self.active = Some(Manoeuvre {
+            start: now,
+            direction_ned: [direction.x, direction.y, direction.z],
+        });
+        self.count += 1;
+    }
+
+    /// The dodge setpoint at `now`, or None when no manoeuvre is running.
+    pub fn command(&mut self, now: f64) -> Option<Setpoint> {
+        let m = self.active?;
+        let age = now - m.start;
+        if age < self.cfg.duration_s {
+            let a = Vector3::from(m.direction_ned) * self.cfg.accel_m_s2;
+            Some(Setpoint::acceleration(now, SetpointFrame::LocalNed, a, Yaw::Rate(0.0)))
+        } else if age < self.cfg.duration_s + self.cfg.brake_s {
+            Some(Setpoint::hover(now))
+        } else {
+            self.active = None;
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dodges_across_the_motion_and_away_from_the_obstacle() {
+        // Obstacle right of centre moving left: dodge vertically (across its motion).
+        let d = image_direction(&Vector2::new(0.3, -0.05), &Vector2::new(-2.0, 0.0));
+        assert!(d.x.abs() < 1e-9 && d.y.abs() > 0.99);
+        // Above the centre, so go down (image +y).
+        assert!(d.y > 0.0);
+        // Obstacle moving down on the left: move right.
+        let d = image_direction(&Vector2::new(-0.2, 0.0), &Vector2::new(0.0, 1.0));
+        assert!(d.x > 0.99);
+    }
+}

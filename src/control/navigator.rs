@@ -1,0 +1,312 @@
+//! The explore -> align -> forward state machine (paper Sec. III, Eqs. 3-4).
+//!
+//! 1. Explore: an open-loop diagonal move in the camera's x-y plane, P_E = [Vx_E tau, Vy_E tau, 0];
+//!    the signs of both components flip every iteration so exploration does not drift. Free
+//!    space seen during the second half of the move is kept.
+//! 2. Align: P_F = [Kpx (x_F - x0) tau, Kpy (y_F - y0) tau, 0] toward the free-space centre x_F
+//!    (our sign convention: the move brings x_F toward the image centre x0).
+//! 3. Turn to the goal heading (PID), then forward for tau.
+//!
+//! Without exploration the free space comes from the end of the forward move instead.
+
+use super::setpoint::{Setpoint, SetpointFrame, Yaw};
+use super::{Goal, VehicleState};
+use crate::config::NavigatorConfig;
+use crate::geometry::wrap_pi;
+use crate::perception::free_space::FreeSpace;
+use nalgebra::{Vector2, Vector3};
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub enum Phase {
+    Settle { since: f64 },
+    Explore { since: f64 },
+    Align { since: f64, velocity_body: [f64; 3] },
+    Turn { since: f64 },
+    Forward { since: f64 },
+    Done,
+}
+
+impl Phase {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Phase::Settle { .. } => "settle",
+            Phase::Explore { .. } => "explore",
+            Phase::Align { .. } => "align",
+            Phase::Turn { .. } => "turn",
+            Phase::Forward { .. } => "forward",
+            Phase::Done => "done",
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Navigator {
+    cfg: NavigatorConfig,
+    explore: bool,
+    goal: Goal,
+    phase: Phase,
+    /// Signs of the next exploratory move, camera x and y.
+    sign: [f64; 2],
+    /// Free space kept for the next alignment.
+    kept: Option<FreeSpace>,
+    integral: f64,
+    last_err: Option<(f64, f64)>,
+    /// Completed iterations (explore/align/forward cycles).
+    pub iterations: u32,
+}
+
+/// Turn gives up waiting for the heading tolerance after this long.
+const TURN_TIMEOUT_S: f64 = 3.0;
+/// Largest yaw rate the heading PID asks for: keeps rotational flow small.
+const MAX_TURN_RATE_RAD_S: f64 = 0.8;
+
+impl Navigator {
+    pub fn new(cfg: NavigatorConfig, goal: Goal, explore: bool, now: f64) -> Self {
+        Self {
+            cfg,
+            explore,
+            goal,
+            phase: Phase::Settle { since: now },
+            sign: [1.0, 1.0],
+            kept: None,
+            integral: 0.0,
+            last_err: None,
+            iterations: 0,
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// Exploration sign of the next move (for tests and displays).
+    pub fn next_explore_sign(&self) -> [f64; 2] {
+        self.sign
+    }
+
+    /// A higher-priority task (dodge) took over: start a fresh iteration afterwards.
+    pub fn interrupt(&mut self, now: f64) {
+        if self.phase != Phase::Done {
+            self.phase = Phase::Settle { since: now };
+        }
+        self.kept = None;
+        self.last_err = None;
+    }
+
+    /// Whether free space found in flow valid at `t` is what the navigator is waiting for.
+    fn wants_percept(&self, t: f64) -> bool {
+        match self.phase {
+            Phase::Explore { since } if self.explore => t >= since + 0.5 * self.cfg.explore_duration_s,
+            Phase::Forward { since } if !self.explore => t >= since + 0.5 * self.cfg.forward_duration_s,
+            _ => false,
+        }
+    }
+
+    /// One control step at `now`. `free` is the newest free-space percept, if any arrived.
+    pub fn step(&mut self, now: f64, state: &VehicleState, free: Option<&FreeSpace>) -> Setpoint {
+        if let Some(f) = free {
+            if self.wants_percept(f.t) {
+                self.kept = Some(f.clone());
+            }
+        }
+        if self.phase != Phase::Done && self.goal.reached(&state.position_ned_m) {
+            self.phase = Phase::Done;
+        }
+        let c = self.cfg.clone();
+        let hold_yaw = Yaw::Rate(0.0);
+        loop {
+            match self.phase {
+                Phase::Done => return Setpoint::hover(now),
+                Phase::Settle { since } => {
+                    if state.velocity_ned_m_s.norm() < c.settle_speed_m_s || now - since > c.settle_timeout_s {
+                        self.phase = if self.explore {
+                            Phase::Explore { since: now }
+                        } else {
+                            self.align_phase(now, state)
+                        };
+                        continue;
+                    }
+                    return Setpoint::hover(now);
+                }
+                Phase::Explore { since } => {
+                    if now - since >= c.explore_duration_s {
+                        self.sign = [-self.sign[0], -self.sign[1]];
+                        self.phase = self.align_phase(now, state);
+                        continue;
+                    }
+                    let v = Vector3::new(0.0, self.sign[0] * c.explore_speed_x_m_s, self.sign[1] * c.explore_speed_y_m_s);
+                    return Setpoint::velocity(now, SetpointFrame::BodyNed, self.limit_altitude(v, state), hold_yaw);
+                }
+                Phase::Align { since, velocity_body } => {
+                    if now - since >= c.align_duration_s {
+                        self.phase = Phase::Turn { since: now };
+                        self.integral = 0.0;
+                        self.last_err = None;
+                        continue;
+                    }
+                    let v = Vector3::from(velocity_body);
+                    return Setpoint::velocity(now, SetpointFrame::BodyNed, self.limit_altitude(v, state), hold_yaw);
+                }
+                Phase::Turn { since } => {
+                    let err = wrap_pi(self.goal.heading_rad - state.yaw());
+                    if err.abs() < c.heading_tolerance_deg.to_radians() || now - since > TURN_TIMEOUT_S {
+                        self.phase = Phase::Forward { since: now };
+                        continue;
+                    }
+                    let rate = self.heading_pid(err, now);
+                    return Setpoint::velocity(now, SetpointFrame::BodyNed, Vector3::zeros(), Yaw::Rate(rate));
+                }
+                Phase::Forward { since } => {
+                    if now - since >= c.forward_duration_s {
+                        self.iterations += 1;
+                        self.phase = Phase::Settle { since: now };
+                        continue;
+                    }
+                    let v = Vector3::new(c.forward_speed_m_s, 0.0, 0.0);
+                    return Setpoint::velocity(now, SetpointFrame::BodyNed, v, Yaw::Angle(self.goal.heading_rad));
+                }
+            }
+        }
+    }
+
+    /// Alignment toward the kept free-space centre (Eq. 4); none kept: no sideways move.
+    fn align_phase(&mut self, now: f64, _state: &VehicleState) -> Phase {
+        let c = &self.cfg;
+        let centre = self.kept.take().map(|f| f.centre).unwrap_or(Vector2::zeros());
+        let mut v = Vector3::new(0.0, c.align_gain_x_m_s * centre.x, c.align_gain_y_m_s * centre.y);
+        let n = v.norm();
+        if n > c.align_max_speed_m_s {
+            v *= c.align_max_speed_m_s / n;
+        }
+        Phase::Align {
+            since: now,
+            velocity_body: [v.x, v.y, v.z],
+        }
+    }
+
+    /// Remove vertical motion that would leave the altitude band.
+    fn limit_altitude(&self, mut v: Vector3<f64>, state: &VehicleState) -> Vector3<f64> {
+        let alt = state.altitude_m();
+        if (alt <= self.cfg.min_altitude_m && v.z > 0.0) || (alt >= self.cfg.max_altitude_m && v.z < 0.0) {
+            v.z = 0.0;
+        }
+        v
+    }
+
+    fn heading_pid(&mut self, err: f64, now: f64) -> f64 {
+        let c = &self.cfg;
+        let d = match self.last_err {
+            Some((e0, t0)) if now > t0 => (err - e0) / (now - t0),
+            _ => 0.0,
+        };
+        let dt = self.last_err.map_or(0.0, |(_, t0)| now - t0);
+        self.integral = (self.integral + err * dt).clamp(-0.5, 0.5);
+        self.last_err = Some((err, now));
+        (c.heading_kp_1_s * err + c.heading_ki_1_s2 * self.integral + c.heading_kd * d).clamp(-MAX_TURN_RATE_RAD_S, MAX_TURN_RATE_RAD_S)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::geometry::attitude_from_accel;
+    use nalgebra::Point3;
+
+    fn state(t: f64, yaw: f64) -> VehicleState {
+        VehicleState {
+            t,
+            position_ned_m: Point3::new(0.0, 0.0, -1.2),
+            velocity_ned_m_s: Vector3::zeros(),
+            attitude: attitude_from_accel(&Vector3::zeros(), yaw),
+        }
+    }
+
+    fn goal() -> Goal {
+        Goal {
+            start: Point3::new(0.0, 0.0, -1.2),
+            heading_rad: 0.0,
+            distance_m: 10.0,
+        }
+    }
+
+    fn free_at(t: f64, x: f64, y: f64) -> FreeSpace {
+        FreeSpace {
+            t,
+            centre: Vector2::new(x, y),
+            centre_px: [0.0, 0.0],
+            area_fraction: 0.3,
+            inner_radius_px: 10.0,
+            contour: vec![],
+            threshold_px: 1.0,
+        }
+    }
+
+    #[test]
+    fn explore_align_turn_forward_with_alternating_signs() {
+        let cfg = Config::default_config().navigator;
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let dt = 0.02;
+        let mut t = 0.0;
+        let mut seen = Vec::new();
+        let mut explore_dirs = Vec::new();
+        let mut align_v = None;
+        while t < 12.0 && nav.iterations < 2 {
+            // Free space to the right of centre, seen during exploration.
+            let f = free_at(t, 0.3, 0.0);
+            let sp = nav.step(t, &state(t, 0.0), Some(&f));
+            let name = nav.phase().name();
+            if seen.last() != Some(&name) {
+                seen.push(name);
+            }
+            match nav.phase() {
+                Phase::Explore { .. } => {
+                    let v = sp.velocity_m_s.unwrap();
+                    if explore_dirs.last() != Some(&(v.y.signum(), v.z.signum())) {
+                        explore_dirs.push((v.y.signum(), v.z.signum()));
+                    }
+                }
+                Phase::Align { .. } => align_v = sp.velocity_m_s,
+                _ => {}
+            }
+            t += dt;
+        }
+        // Settling passes at once for a vehicle at rest.
+        assert_eq!(&seen[..4], &["explore", "align", "forward", "explore"][..], "{seen:?}");
+        assert_eq!(explore_dirs, vec![(1.0, 1.0), (-1.0, -1.0)], "signs alternate every iteration");
+        let v = align_v.unwrap();
+        assert!(
+            v.y > 0.0 && (v.y - cfg.align_gain_x_m_s * 0.3).abs() < 1e-9,
+            "aligns toward free space: {v:?}"
+        );
+    }
+
+    #[test]
+    fn turns_to_the_goal_heading_before_forward() {
+        let cfg = Config::default_config().navigator;
+        let mut nav = Navigator::new(cfg, goal(), true, 0.0);
+        let mut t = 0.0;
+        let mut turned = false;
+        while t < 5.0 {
+            let sp = nav.step(t, &state(t, 0.5), None);
+            if let Phase::Turn { .. } = nav.phase() {
+                let Yaw::Rate(r) = sp.yaw else { panic!("turn uses yaw rate") };
+                assert!(r < 0.0, "turns toward heading 0 from 0.5 rad");
+                turned = true;
+            }
+            t += 0.02;
+        }
+        assert!(turned);
+    }
+
+    #[test]
+    fn done_at_goal_hovers() {
+        let cfg = Config::default_config().navigator;
+        let mut nav = Navigator::new(cfg, goal(), true, 0.0);
+        let mut s = state(0.0, 0.0);
+        s.position_ned_m.x = 10.5;
+        let sp = nav.step(0.0, &s, None);
+        assert_eq!(nav.phase(), Phase::Done);
+        assert_eq!(sp.velocity_m_s, Some(Vector3::zeros()));
+    }
+}

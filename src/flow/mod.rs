@@ -1,0 +1,109 @@
+//! Optical flow with per-pixel uncertainty, and the estimators behind one trait:
+//! [`oracle`] (simulator ground truth) and [`dis`] (OpenCV DIS).
+
+pub mod dis;
+pub mod oracle;
+
+use crate::sim::render::TrueFlow;
+
+/// Dense flow from frame `t_prev` to frame `t`, pixels over that interval, with one-sigma
+/// uncertainty per component (pixels).
+#[derive(Clone, Debug)]
+pub struct FlowField {
+    pub width: usize,
+    pub height: usize,
+    /// Time of the second frame (the flow is valid for it) and the interval it spans.
+    pub t: f64,
+    pub dt_s: f64,
+    pub u: Vec<f32>,
+    pub v: Vec<f32>,
+    pub sigma_u: Vec<f32>,
+    pub sigma_v: Vec<f32>,
+}
+
+impl FlowField {
+    pub fn magnitude(&self, i: usize) -> f32 {
+        self.u[i].hypot(self.v[i])
+    }
+
+    pub fn sigma(&self, i: usize) -> f32 {
+        self.sigma_u[i].max(self.sigma_v[i])
+    }
+
+    /// Everything finite and of the stated size.
+    pub fn check(&self) -> Result<(), FlowError> {
+        let n = self.width * self.height;
+        if [self.u.len(), self.v.len(), self.sigma_u.len(), self.sigma_v.len()]
+            .iter()
+            .any(|&l| l != n)
+        {
+            return Err(FlowError::Shape(format!(
+                "expected {n} values per channel for {}x{}",
+                self.width, self.height
+            )));
+        }
+        let bad = [&self.u, &self.v, &self.sigma_u, &self.sigma_v]
+            .iter()
+            .any(|c| c.iter().any(|x| !x.is_finite()));
+        if bad || !(self.dt_s.is_finite() && self.dt_s > 0.0) {
+            return Err(FlowError::NotFinite);
+        }
+        Ok(())
+    }
+}
+
+/// Grayscale image view: row-major bytes.
+#[derive(Clone, Copy, Debug)]
+pub struct Gray<'a> {
+    pub width: usize,
+    pub height: usize,
+    pub data: &'a [u8],
+}
+
+/// What an estimator gets: two frames and, in simulation only, the exact flow between them.
+pub struct FramePair<'a> {
+    pub prev: Gray<'a>,
+    pub next: Gray<'a>,
+    pub t_prev: f64,
+    pub t_next: f64,
+    pub truth: Option<&'a TrueFlow>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum FlowError {
+    #[error("flow output has the wrong shape: {0}")]
+    Shape(String),
+    #[error("flow output contains NaN or infinite values")]
+    NotFinite,
+    #[error("the oracle estimator needs the simulator's ground truth; use --flow dis (or onnx) on real images")]
+    NoTruth,
+    #[error("frames differ in size ({0}x{1} vs {2}x{3})")]
+    SizeMismatch(usize, usize, usize, usize),
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+}
+
+/// A flow + uncertainty estimator.
+pub trait FlowEstimator: Send {
+    fn name(&self) -> &'static str;
+    /// Whether it looks at the images (the simulator skips texturing otherwise).
+    fn needs_images(&self) -> bool;
+    fn estimate(&mut self, pair: &FramePair) -> Result<FlowField, FlowError>;
+}
+
+/// Which estimator to build.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlowKind {
+    /// Simulator ground truth; uncertainty from occlusion and motion boundaries.
+    Oracle,
+    /// OpenCV DIS; uncertainty from forward-backward consistency.
+    Dis,
+}
+
+pub fn build(kind: FlowKind, cfg: &crate::config::FlowConfig) -> Result<Box<dyn FlowEstimator>, FlowError> {
+    Ok(match kind {
+        FlowKind::Oracle => Box::new(oracle::OracleFlow::new(cfg)),
+        FlowKind::Dis => Box::new(dis::DisFlow::new(cfg)?),
+    })
+}

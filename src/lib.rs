@@ -1,0 +1,23 @@
+//! MinNav: minimalist monocular navigation for tiny quadrotors (optical flow + uncertainty,
+//! active exploration, dodge reflex).
+//!
+//! # Layout
+//! - [`config`]: typed TOML configuration, units in key names, validated.
+//! - [`geometry`]: camera / body FRD / local NED frames, intrinsics, the motion field (Eq. 1).
+//! - [`flow`]: `FlowField` and the `FlowEstimator` trait; `oracle` (simulator truth) and `dis`.
+//! - [`perception`]: free space (largest low-flow region) and the dynamic-obstacle detector.
+//! - [`control`]: navigator (explore / align / forward), dodge planner, supervisor, setpoints.
+//! - [`baseline`]: the metric-depth reference planner.
+//! - [`sim`]: scenarios, scene, renderer, vehicle, closed-loop runner, plots.
+//! - [`bench`]: the benchmark suite over seeds and methods.
+//!
+//! Perception, control and the simulator core are pure: inputs and `now` in, outputs out.
+
+pub mod baseline;
+pub mod bench;
+pub mod config;
+pub mod control;
+pub mod flow;
+pub mod geometry;
+pub mod perception;
+pub mod sim;

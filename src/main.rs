@@ -1,0 +1,193 @@
+//! `minnav`: command-line entry point. Parses arguments, loads config, calls a driver.
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use minnav::bench;
+use minnav::config::Config;
+use minnav::flow::FlowKind;
+use minnav::sim::runner::{run, Method};
+use minnav::sim::scenario::Scenario;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "minnav",
+    version,
+    about = "MinNav: minimalist monocular navigation for tiny quadrotors.\n\nOptical flow + uncertainty, active exploration, free-space alignment and a dodge reflex,\nevaluated in a closed-loop simulator against a metric-depth baseline."
+)]
+struct Cli {
+    /// Configuration file (TOML). Defaults to the built-in config/default.toml.
+    #[arg(long, global = true)]
+    config: Option<PathBuf>,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Write the random scenario for a seed (TOML) to stdout or --out.
+    Scenario {
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Fly one scenario in the simulator and print outcome, path length, time and clearance.
+    Sim {
+        /// Random scenario seed (ignored with --scenario).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Scenario file (see `minnav scenario`).
+        #[arg(long, conflicts_with = "seed")]
+        scenario: Option<PathBuf>,
+        /// Flow estimator for MinNav.
+        #[arg(long, value_enum, default_value_t = FlowKind::Oracle)]
+        flow: FlowKind,
+        /// Skip the exploratory move (the paper's ablation).
+        #[arg(long)]
+        no_explore: bool,
+        /// Fly the metric-depth baseline instead of MinNav.
+        #[arg(long)]
+        depth_baseline: bool,
+        /// Top-down trajectory plot (SVG).
+        #[arg(long, default_value = "sim-trajectory.svg")]
+        plot: PathBuf,
+        /// Write every camera frame with overlays (free-space contour, threat box) as PNG here.
+        #[arg(long)]
+        frames: Option<PathBuf>,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run the benchmark suite: every method on every seed; markdown table and JSON report.
+    Bench {
+        /// Seed range, half-open: A..B.
+        #[arg(long, default_value = "0..100")]
+        seeds: String,
+        /// Comma-separated methods: depth-baseline, minnav-oracle, minnav-oracle-no-explore,
+        /// minnav-dis, minnav-dis-no-explore.
+        #[arg(
+            long,
+            default_value = "depth-baseline,minnav-oracle,minnav-oracle-no-explore,minnav-dis,minnav-dis-no-explore"
+        )]
+        methods: String,
+        /// JSON report path.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Markdown table path (also printed).
+        #[arg(long)]
+        markdown: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+}
+
+fn parse_seeds(s: &str) -> Result<std::ops::Range<u64>> {
+    let (a, b) = s
+        .split_once("..")
+        .with_context(|| format!("--seeds {s:?}: expected A..B, e.g. 0..100"))?;
+    let a: u64 = a.trim().parse().with_context(|| format!("--seeds {s:?}: start is not a number"))?;
+    let b: u64 = b.trim().parse().with_context(|| format!("--seeds {s:?}: end is not a number"))?;
+    if b <= a {
+        bail!("--seeds {s:?}: the range is empty; the end must be greater than the start");
+    }
+    Ok(a..b)
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let cfg = match &cli.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default_config(),
+    };
+    match cli.cmd {
+        Cmd::Scenario { seed, out } => {
+            let text = Scenario::generate(seed).to_toml();
+            match out {
+                Some(p) => std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?,
+                None => print!("{text}"),
+            }
+        }
+        Cmd::Sim {
+            seed,
+            scenario,
+            flow,
+            no_explore,
+            depth_baseline,
+            plot,
+            frames,
+            json,
+        } => {
+            let sc = match scenario {
+                Some(p) => Scenario::load(&p)?,
+                None => Scenario::generate(seed),
+            };
+            let method = if depth_baseline {
+                Method::DepthBaseline
+            } else {
+                Method::MinNav {
+                    flow,
+                    explore: !no_explore,
+                }
+            };
+            let res = if let Some(dir) = frames {
+                std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+                let mut writer = minnav::sim::frames::FrameWriter::new(dir);
+                let r = run(&sc, &cfg, method, Some(&mut |f, fl, fs, th| writer.write(f, fl, fs, th)));
+                writer.finish()?;
+                r
+            } else {
+                run(&sc, &cfg, method, None)
+            };
+            std::fs::write(&plot, minnav::sim::plot::svg(&sc, &[&res])).with_context(|| format!("writing {}", plot.display()))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&res)?);
+            } else {
+                println!("scenario: {}", res.scenario);
+                println!("method: {}", res.method);
+                println!(
+                    "outcome: {}",
+                    match &res.outcome {
+                        minnav::sim::runner::Outcome::Success => "success".to_string(),
+                        o => format!("failure ({})", serde_json::to_string(o)?),
+                    }
+                );
+                println!("path length: {:.2} m", res.path_length_m);
+                println!("time: {:.2} s", res.time_s);
+                println!("min clearance: {:.3} m", res.min_clearance_m);
+                println!("dodges: {}, iterations: {}, frames: {}", res.dodges, res.iterations, res.frames);
+                println!("plot: {}", plot.display());
+            }
+        }
+        Cmd::Bench {
+            seeds,
+            methods,
+            json,
+            markdown,
+            threads,
+        } => {
+            let seeds = parse_seeds(&seeds)?;
+            let ms: Vec<Method> = methods
+                .split(',')
+                .map(|m| Method::parse(m.trim()).with_context(|| format!("unknown method {m:?}; use depth-baseline, minnav-oracle, minnav-oracle-no-explore, minnav-dis or minnav-dis-no-explore")))
+                .collect::<Result<_>>()?;
+            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+            let report = bench::run_suite(&cfg, seeds, &ms, threads, true);
+            let table = bench::markdown(&report);
+            println!("{table}");
+            println!("wall time: {:.1} s", report.wall_time_s);
+            if let Some(p) = markdown {
+                std::fs::write(&p, &table).with_context(|| format!("writing {}", p.display()))?;
+            }
+            if let Some(p) = json {
+                std::fs::write(&p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+            }
+        }
+    }
+    Ok(())
+}

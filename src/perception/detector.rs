@@ -1,0 +1,206 @@
+//! Dynamic-obstacle detector (paper Sec. III-B): a moving obstacle makes flow that is both
+//! large and uncertain (it occludes as it moves). A blob of such pixels that persists for
+//! `consecutive_frames` frames running raises a threat. Flow magnitude is measured relative to
+//! the image's median flow, which removes most of the rotational flow the airframe makes.
+
+use super::median_flow;
+use crate::config::DetectorConfig;
+use crate::flow::FlowField;
+use crate::geometry::Intrinsics;
+use nalgebra::Vector2;
+
+/// A moving obstacle, in the image.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Threat {
+    pub t: f64,
+    /// Blob centroid, normalised image coordinates.
+    pub centre: Vector2<f64>,
+    /// Blob mean image motion, normalised units per second (median flow removed).
+    pub image_velocity: Vector2<f64>,
+    pub area_fraction: f64,
+    /// Bounding box in pixels (c0, r0, c1, r1).
+    pub bbox_px: [usize; 4],
+}
+
+/// Candidate found in one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Candidate {
+    pub centre: Vector2<f64>,
+    pub image_velocity: Vector2<f64>,
+    pub area_fraction: f64,
+    pub bbox_px: [usize; 4],
+}
+
+/// Find the largest blob of high-flow, high-uncertainty pixels in one flow field.
+pub fn candidate(flow: &FlowField, k: &Intrinsics, cfg: &DetectorConfig) -> Option<Candidate> {
+    let (w, h) = (flow.width, flow.height);
+    let (mu, mv) = median_flow(flow);
+    let thresh_px = (cfg.min_flow_rad_s * k.fx * flow.dt_s) as f32;
+    let hot: Vec<bool> = (0..w * h)
+        .map(|i| (flow.u[i] - mu).hypot(flow.v[i] - mv) > thresh_px && flow.sigma(i) > cfg.min_sigma_px as f32)
+        .collect();
+    // Connected components (4-neighbour flood fill) on the hot mask.
+    let mut seen = vec![false; w * h];
+    let mut best: Option<(usize, f64, f64, f64, f64, [usize; 4])> = None;
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        if !hot[start] || seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        stack.push(start);
+        let (mut n, mut sx, mut sy, mut su, mut sv) = (0usize, 0.0, 0.0, 0.0, 0.0);
+        let mut bb = [usize::MAX, usize::MAX, 0, 0];
+        while let Some(i) = stack.pop() {
+            let (c, r) = (i % w, i / w);
+            n += 1;
+            sx += c as f64 + 0.5;
+            sy += r as f64 + 0.5;
+            su += (flow.u[i] - mu) as f64;
+            sv += (flow.v[i] - mv) as f64;
+            bb = [bb[0].min(c), bb[1].min(r), bb[2].max(c + 1), bb[3].max(r + 1)];
+            let mut push = |j: usize| {
+                if hot[j] && !seen[j] {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            };
+            if c > 0 {
+                push(i - 1);
+            }
+            if c + 1 < w {
+                push(i + 1);
+            }
+            if r > 0 {
+                push(i - w);
+            }
+            if r + 1 < h {
+                push(i + w);
+            }
+        }
+        if best.as_ref().is_none_or(|b| n > b.0) {
+            best = Some((n, sx, sy, su, sv, bb));
+        }
+    }
+    let (n, sx, sy, su, sv, bb) = best?;
+    let area_fraction = n as f64 / (w * h) as f64;
+    if area_fraction < cfg.min_area_fraction {
+        return None;
+    }
+    let nf = n as f64;
+    Some(Candidate {
+        centre: k.normalise(sx / nf, sy / nf),
+        image_velocity: Vector2::new(su / nf / k.fx / flow.dt_s, sv / nf / k.fy / flow.dt_s),
+        area_fraction,
+        bbox_px: bb,
+    })
+}
+
+/// Stateful two-frames-running filter over [`candidate`].
+#[derive(Clone, Debug)]
+pub struct DynamicDetector {
+    cfg: DetectorConfig,
+    streak: u32,
+    last: Option<Vector2<f64>>,
+}
+
+impl DynamicDetector {
+    pub fn new(cfg: DetectorConfig) -> Self {
+        Self {
+            cfg,
+            streak: 0,
+            last: None,
+        }
+    }
+
+    pub fn reset(&mut self) {
+        self.streak = 0;
+        self.last = None;
+    }
+
+    /// Feed the flow of one frame pair; a threat once the candidate has persisted.
+    pub fn update(&mut self, flow: &FlowField, k: &Intrinsics) -> Option<Threat> {
+        self.update_with(candidate(flow, k, &self.cfg), flow.t)
+    }
+
+    /// Same, from an already-computed candidate (for tests and replay).
+    pub fn update_with(&mut self, cand: Option<Candidate>, t: f64) -> Option<Threat> {
+        let Some(c) = cand else {
+            self.reset();
+            return None;
+        };
+        let near_last = self.last.is_none_or(|p| (p - c.centre).norm() <= self.cfg.max_jump_norm);
+        self.streak = if near_last { self.streak + 1 } else { 1 };
+        self.last = Some(c.centre);
+        (self.streak >= self.cfg.consecutive_frames).then(|| Threat {
+            t,
+            centre: c.centre,
+            image_velocity: c.image_velocity,
+            area_fraction: c.area_fraction,
+            bbox_px: c.bbox_px,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    fn flow_with_blob(t: f64, at: Option<(usize, usize)>) -> FlowField {
+        let (w, h) = (160, 120);
+        let n = w * h;
+        let mut f = FlowField {
+            width: w,
+            height: h,
+            t,
+            dt_s: 1.0 / 15.0,
+            u: vec![0.3; n],
+            v: vec![0.0; n],
+            sigma_u: vec![0.1; n],
+            sigma_v: vec![0.1; n],
+        };
+        if let Some((cx, cy)) = at {
+            for r in cy - 5..cy + 5 {
+                for c in cx - 5..cx + 5 {
+                    f.u[r * w + c] = -12.0;
+                    f.sigma_u[r * w + c] = 3.0;
+                }
+            }
+        }
+        f
+    }
+
+    #[test]
+    fn fires_on_two_consecutive_frames_not_on_one() {
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut d = DynamicDetector::new(cfg.detector.clone());
+        assert!(
+            d.update(&flow_with_blob(0.0, Some((100, 60))), &k).is_none(),
+            "one frame is not enough"
+        );
+        let th = d
+            .update(&flow_with_blob(0.07, Some((98, 60))), &k)
+            .expect("second frame running fires");
+        assert!(th.centre.x > 0.0 && th.image_velocity.x < 0.0);
+        // A gap in the run resets it.
+        let mut d = DynamicDetector::new(cfg.detector.clone());
+        assert!(d.update(&flow_with_blob(0.0, Some((100, 60))), &k).is_none());
+        assert!(d.update(&flow_with_blob(0.07, None), &k).is_none());
+        assert!(d.update(&flow_with_blob(0.13, Some((100, 60))), &k).is_none());
+    }
+
+    #[test]
+    fn high_flow_without_uncertainty_is_not_a_threat() {
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut f = flow_with_blob(0.0, Some((100, 60)));
+        f.sigma_u.iter_mut().for_each(|s| *s = 0.1);
+        assert!(candidate(&f, &k, &cfg.detector).is_none());
+        // Uncertain but slow (textureless) is not a threat either.
+        let mut f = flow_with_blob(0.0, None);
+        f.sigma_u.iter_mut().for_each(|s| *s = 3.0);
+        assert!(candidate(&f, &k, &cfg.detector).is_none());
+    }
+}

@@ -1,0 +1,26 @@
+//! Motif classification from flow + uncertainty, pure (no I/O, time passed in):
+//! [`free_space`] (largest low-flow region after an exploratory move) and [`detector`]
+//! (high flow AND high uncertainty on consecutive frames = moving obstacle).
+
+pub mod detector;
+pub mod free_space;
+
+use crate::flow::FlowField;
+
+/// Median of a sample (NaN-free input).
+pub(crate) fn median(mut xs: Vec<f32>) -> f32 {
+    if xs.is_empty() {
+        return 0.0;
+    }
+    let mid = xs.len() / 2;
+    xs.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    xs[mid]
+}
+
+/// Median flow (u, v) over a sparse grid of pixels: the image-wide (mostly rotational) part.
+pub(crate) fn median_flow(f: &FlowField) -> (f32, f32) {
+    let step = (f.width * f.height / 2000).max(1);
+    let us: Vec<f32> = f.u.iter().step_by(step).copied().collect();
+    let vs: Vec<f32> = f.v.iter().step_by(step).copied().collect();
+    (median(us), median(vs))
+}

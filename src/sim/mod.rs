@@ -1,0 +1,12 @@
+//! Closed-loop simulator: scenario format and generator, scene, renderer (image, depth, exact
+//! flow), vehicle dynamics, the virtual-time runner, and plots. Nothing here does I/O except
+//! the plot writer's caller.
+
+pub mod frames;
+pub mod plot;
+pub mod render;
+pub mod rng;
+pub mod runner;
+pub mod scenario;
+pub mod scene;
+pub mod vehicle;

@@ -1,0 +1,204 @@
+//! Ray-cast pinhole renderer: per frame the image, metric depth (along the optical axis) and
+//! what each pixel sees; between two frames the exact optical flow (moving objects included)
+//! and an occlusion mask.
+
+use super::scene::{Scene, Shape};
+use crate::geometry::{Intrinsics, Pose};
+use nalgebra::{Point3, Vector3};
+
+/// One rendered frame.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub t: f64,
+    pub pose: Pose,
+    pub intrinsics: Intrinsics,
+    /// Row-major, `channels` bytes a pixel (1 = grayscale, 3 = RGB); empty when not requested.
+    pub image: Vec<u8>,
+    pub channels: usize,
+    /// Depth Z along the optical axis, metres (f32::INFINITY where nothing is hit).
+    pub depth: Vec<f32>,
+    /// Object index each pixel sees (u16::MAX = none) and the hit in that object's coordinates.
+    pub object: Vec<u16>,
+    pub local: Vec<[f32; 3]>,
+    /// Each object's texture origin at render time (moving objects move it).
+    pub origins: Vec<Point3<f64>>,
+}
+
+/// Exact flow from one frame to the next, pixels over the frame interval.
+#[derive(Clone, Debug)]
+pub struct TrueFlow {
+    pub width: usize,
+    pub height: usize,
+    pub u: Vec<f32>,
+    pub v: Vec<f32>,
+    /// The point is hidden or out of view in the second frame.
+    pub occluded: Vec<bool>,
+}
+
+/// Precomputed camera rays for one intrinsics.
+#[derive(Clone, Debug)]
+pub struct Renderer {
+    pub intrinsics: Intrinsics,
+    rays: Vec<Vector3<f64>>,
+}
+
+impl Renderer {
+    pub fn new(intrinsics: Intrinsics) -> Self {
+        let mut rays = Vec::with_capacity(intrinsics.width * intrinsics.height);
+        for r in 0..intrinsics.height {
+            for c in 0..intrinsics.width {
+                rays.push(intrinsics.ray(c, r));
+            }
+        }
+        Self { intrinsics, rays }
+    }
+
+    /// Screen rectangle (c0, r0, c1, r1), exclusive ends, that can contain the object.
+    fn screen_rect(&self, pose: &Pose, bounds: Option<(Point3<f64>, Point3<f64>)>) -> (usize, usize, usize, usize) {
+        let k = &self.intrinsics;
+        let full = (0, 0, k.width, k.height);
+        let Some((lo, hi)) = bounds else { return full };
+        let (mut umin, mut umax, mut vmin, mut vmax) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for i in 0..8 {
+            let p = Point3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            );
+            let c = pose.world_to_camera(&p);
+            if c.z < 0.05 {
+                // Straddles the image plane: if the whole box is behind, skip it.
+                let all_behind = (0..8).all(|j| {
+                    let q = Point3::new(
+                        if j & 1 == 0 { lo.x } else { hi.x },
+                        if j & 2 == 0 { lo.y } else { hi.y },
+                        if j & 4 == 0 { lo.z } else { hi.z },
+                    );
+                    pose.world_to_camera(&q).z < 0.0
+                });
+                return if all_behind { (0, 0, 0, 0) } else { full };
+            }
+            let px = k.project(&c).expect("in front");
+            umin = umin.min(px.x);
+            umax = umax.max(px.x);
+            vmin = vmin.min(px.y);
+            vmax = vmax.max(px.y);
+        }
+        let cl = |v: f64, n: usize| v.floor().clamp(0.0, n as f64) as usize;
+        (
+            cl(umin - 1.0, k.width),
+            cl(vmin - 1.0, k.height),
+            cl(umax + 2.0, k.width),
+            cl(vmax + 2.0, k.height),
+        )
+    }
+
+    /// Render the scene as seen from `pose` (the camera pose is derived from the body pose).
+    pub fn render(&self, scene: &Scene, pose: &Pose, t: f64, want_image: bool, grayscale: bool) -> Frame {
+        let k = &self.intrinsics;
+        let n = k.width * k.height;
+        let rot = pose.rot_world_from_camera();
+        let fwd = rot * Vector3::z();
+        let o = pose.position_ned_m;
+        let world_rays: Vec<Vector3<f64>> = self.rays.iter().map(|r| rot * r).collect();
+        let mut tbuf = vec![f64::INFINITY; n];
+        let mut obj = vec![u16::MAX; n];
+        for (oi, ob) in scene.objects.iter().enumerate() {
+            let (c0, r0, c1, r1) = self.screen_rect(pose, ob.bounds);
+            for r in r0..r1 {
+                for c in c0..c1 {
+                    let i = r * k.width + c;
+                    if let Some(t) = ob.shape.intersect(&o, &world_rays[i]) {
+                        if t < tbuf[i] {
+                            tbuf[i] = t;
+                            obj[i] = oi as u16;
+                        }
+                    }
+                }
+            }
+        }
+        let channels = if grayscale { 1 } else { 3 };
+        let mut image = if want_image { vec![0u8; n * channels] } else { Vec::new() };
+        let mut depth = vec![f32::INFINITY; n];
+        let mut local = vec![[0f32; 3]; n];
+        for i in 0..n {
+            if obj[i] == u16::MAX {
+                continue;
+            }
+            let ob = &scene.objects[obj[i] as usize];
+            let p = o + world_rays[i] * tbuf[i];
+            depth[i] = (tbuf[i] * world_rays[i].dot(&fwd)) as f32;
+            let l = p - ob.origin;
+            local[i] = [l.x as f32, l.y as f32, l.z as f32];
+            if want_image {
+                let seed = scene.texture_seed.wrapping_add(obj[i] as u64 * 104_729);
+                let val = ob.texture.intensity(l, seed);
+                if grayscale {
+                    image[i] = (val * 255.0) as u8;
+                } else {
+                    let tint = ob.texture.tint();
+                    for ch in 0..3 {
+                        image[i * 3 + ch] = (val * tint[ch] * 255.0 / 0.95).min(255.0) as u8;
+                    }
+                }
+            }
+        }
+        Frame {
+            t,
+            pose: *pose,
+            intrinsics: *k,
+            image,
+            channels,
+            depth,
+            object: obj,
+            local,
+            origins: scene.objects.iter().map(|o| o.origin).collect(),
+        }
+    }
+}
+
+/// Exact flow of every pixel of `a` into frame `b`: each surface point seen in `a` is moved
+/// with its object to `b`'s time and projected with `b`'s pose. Pixels whose point is out of
+/// view or hidden behind something nearer in `b` are marked occluded.
+pub fn true_flow(a: &Frame, b: &Frame) -> TrueFlow {
+    let k = &a.intrinsics;
+    let n = k.width * k.height;
+    let mut u = vec![0f32; n];
+    let mut v = vec![0f32; n];
+    let mut occluded = vec![true; n];
+    let rot_b = b.pose.rot_world_from_camera().inverse();
+    for r in 0..k.height {
+        for c in 0..k.width {
+            let i = r * k.width + c;
+            let oi = a.object[i];
+            if oi == u16::MAX {
+                continue;
+            }
+            let l = a.local[i];
+            let pw = b.origins[oi as usize] + Vector3::new(l[0] as f64, l[1] as f64, l[2] as f64);
+            let pc = rot_b * (pw - b.pose.position_ned_m);
+            let Some(px) = k.project(&pc) else { continue };
+            u[i] = (px.x - (c as f64 + 0.5)) as f32;
+            v[i] = (px.y - (r as f64 + 0.5)) as f32;
+            let (cb, rb) = (px.x.floor(), px.y.floor());
+            if cb < 0.0 || rb < 0.0 || cb >= k.width as f64 || rb >= k.height as f64 {
+                continue;
+            }
+            let j = rb as usize * k.width + cb as usize;
+            let zb = b.depth[j] as f64;
+            occluded[i] = zb < pc.z - (0.03 * pc.z + 0.03);
+        }
+    }
+    TrueFlow {
+        width: k.width,
+        height: k.height,
+        u,
+        v,
+        occluded,
+    }
+}
+
+/// Shape helper used by tests and plots: does the scene contain a wall?
+pub fn has_wall(scene: &Scene) -> bool {
+    scene.objects.iter().any(|o| matches!(o.shape, Shape::Wall { .. }))
+}

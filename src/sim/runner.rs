@@ -1,0 +1,393 @@
+//! Virtual-time closed loop: the same core (flow estimator, detector, free space, navigator,
+//! dodge, supervisor) stepped by the simulator's clock, with modelled perception latency, so a
+//! score does not depend on this machine's speed. Deterministic for a scenario and config.
+
+use super::render::{true_flow, Frame, Renderer};
+use super::scenario::{Motif, Scenario};
+use super::scene::{Category, Scene};
+use super::vehicle::Vehicle;
+use crate::baseline::DepthPlanner;
+use crate::config::Config;
+use crate::control::dodge::DodgePlanner;
+use crate::control::navigator::Navigator;
+use crate::control::supervisor::Supervisor;
+use crate::control::{Geofence, Goal, VehicleState};
+use crate::flow::{FlowEstimator, FlowField, FlowKind, FramePair, Gray};
+use crate::geometry::Intrinsics;
+use crate::perception::detector::{DynamicDetector, Threat};
+use crate::perception::free_space::{self, FreeSpace};
+use nalgebra::{Point3, Vector3};
+use std::collections::VecDeque;
+use std::time::Instant;
+
+/// The method flying the vehicle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Method {
+    /// MinNav with a flow estimator, with or without exploration.
+    MinNav { flow: FlowKind, explore: bool },
+    /// Potential-field / receding-horizon planner on ground-truth metric depth.
+    DepthBaseline,
+}
+
+impl Method {
+    pub fn name(&self) -> String {
+        match self {
+            Method::DepthBaseline => "depth-baseline".into(),
+            Method::MinNav { flow, explore } => {
+                let f = match flow {
+                    FlowKind::Oracle => "oracle",
+                    FlowKind::Dis => "dis",
+                };
+                if *explore {
+                    format!("minnav-{f}")
+                } else {
+                    format!("minnav-{f}-no-explore")
+                }
+            }
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        let all = [
+            Method::DepthBaseline,
+            Method::MinNav {
+                flow: FlowKind::Oracle,
+                explore: true,
+            },
+            Method::MinNav {
+                flow: FlowKind::Oracle,
+                explore: false,
+            },
+            Method::MinNav {
+                flow: FlowKind::Dis,
+                explore: true,
+            },
+            Method::MinNav {
+                flow: FlowKind::Dis,
+                explore: false,
+            },
+        ];
+        all.into_iter().find(|m| m.name() == s)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[serde(tag = "outcome", rename_all = "snake_case")]
+pub enum Outcome {
+    Success,
+    Collision {
+        with: Category,
+        motif: Option<String>,
+        at: [f64; 3],
+    },
+    Timeout {
+        motif: Option<String>,
+    },
+    Error {
+        message: String,
+    },
+}
+
+impl Outcome {
+    pub fn is_success(&self) -> bool {
+        matches!(self, Outcome::Success)
+    }
+
+    /// The motif kind a failure is attributed to.
+    pub fn failed_motif(&self) -> Option<String> {
+        match self {
+            Outcome::Success => None,
+            Outcome::Collision { motif, with, .. } => Some(motif.clone().unwrap_or_else(|| format!("{with:?}").to_lowercase())),
+            Outcome::Timeout { motif } => Some(motif.clone().unwrap_or_else(|| "timeout".into())),
+            Outcome::Error { .. } => Some("error".into()),
+        }
+    }
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RunResult {
+    pub scenario: String,
+    pub method: String,
+    pub outcome: Outcome,
+    pub path_length_m: f64,
+    pub time_s: f64,
+    pub min_clearance_m: f64,
+    pub frames: u64,
+    /// Wall-clock compute per frame for perception (flow + detector + free space), ms.
+    pub compute_ms_per_frame: f64,
+    pub dodges: u32,
+    pub iterations: u32,
+    /// Top-down trajectory samples (x, y, z NED) every 0.05 s.
+    #[serde(skip)]
+    pub trajectory: Vec<Point3<f64>>,
+    #[serde(skip)]
+    pub throw_paths: Vec<Vec<Point3<f64>>>,
+    #[serde(skip)]
+    pub events: Vec<Event>,
+}
+
+/// Things worth marking on a plot or in a log.
+#[derive(Clone, Debug, serde::Serialize)]
+pub enum Event {
+    Threat { t: f64, position: [f64; 3] },
+    Dodge { t: f64, position: [f64; 3] },
+    FreeSpace { t: f64, position: [f64; 3] },
+}
+
+/// Optional per-frame hook (for writing frames with overlays).
+pub type FrameHook<'a> = dyn FnMut(&Frame, Option<&FlowField>, Option<&FreeSpace>, Option<&Threat>) + 'a;
+
+/// A percept computed from a frame, delivered after the modelled latency.
+struct Percept {
+    ready_at: f64,
+    free: Option<FreeSpace>,
+    threat: Option<Threat>,
+    depth_frame: Option<Frame>,
+}
+
+/// Which motif covers corridor position `x`.
+fn motif_at(s: &Scenario, x: f64) -> Option<String> {
+    let mut best: Option<(f64, &Motif)> = None;
+    for m in &s.motifs {
+        let mx = match m {
+            Motif::StaticObstacles { obstacles } => {
+                obstacles
+                    .iter()
+                    .map(|o| match o {
+                        super::scenario::StaticObstacle::Tree { x_m, .. } | super::scenario::StaticObstacle::Box { x_m, .. } => *x_m,
+                    })
+                    .sum::<f64>()
+                    / obstacles.len().max(1) as f64
+            }
+            Motif::GapWall { x_m, .. } => *x_m,
+            Motif::Dynamic { throws } => throws.iter().map(|t| t.from[0]).sum::<f64>() / throws.len().max(1) as f64,
+        };
+        let d = (mx - x).abs();
+        if best.is_none_or(|(bd, _)| d < bd) {
+            best = Some((d, m));
+        }
+    }
+    best.map(|(_, m)| m.kind_name().to_string())
+}
+
+pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&mut FrameHook>) -> RunResult {
+    let c = &scenario.corridor;
+    let mut scene = Scene::from_scenario(scenario);
+    // Simulation runs in the corridor frame (x along the goal). The goal heading is applied to
+    // what the vehicle reports; internally yaw 0 = goal direction.
+    let start = Point3::new(0.0, c.start_y_m, -c.start_h_m);
+    let mut vehicle = Vehicle::new(cfg.vehicle.clone(), start, c.start_yaw_offset_deg.to_radians());
+    let goal = Goal {
+        start,
+        heading_rad: 0.0,
+        distance_m: c.goal_distance_m,
+    };
+    let r = cfg.vehicle.collision_radius_m;
+    let fence = Geofence {
+        min: Point3::new(-1.0, -c.width_m / 2.0 + r, -c.height_m + r),
+        max: Point3::new(c.length_m - r, c.width_m / 2.0 - r, -r),
+    };
+    let supervisor = Supervisor::new(cfg.supervisor.clone(), fence);
+    let mut dodge = DodgePlanner::new(cfg.dodge.clone());
+    let intr = Intrinsics::from_hfov(cfg.sim.render_width_px, cfg.sim.render_height_px, cfg.camera.hfov_deg);
+    let renderer = Renderer::new(intr);
+    let mut estimator: Option<Box<dyn FlowEstimator>> = None;
+    let mut navigator = None;
+    let mut baseline = None;
+    let mut detector = DynamicDetector::new(cfg.detector.clone());
+    match method {
+        Method::MinNav { flow, explore } => {
+            match crate::flow::build(flow, &cfg.flow) {
+                Ok(e) => estimator = Some(e),
+                Err(e) => return error_result(scenario, method, e.to_string()),
+            }
+            navigator = Some(Navigator::new(cfg.navigator.clone(), goal, explore, 0.0));
+        }
+        Method::DepthBaseline => baseline = Some(DepthPlanner::new(cfg.baseline.clone(), cfg.dodge.clone(), goal)),
+    }
+    let want_image = estimator.as_ref().is_some_and(|e| e.needs_images()) || hook.is_some();
+    let dt = 1.0 / cfg.sim.physics_rate_hz;
+    let frame_every = (cfg.sim.physics_rate_hz / cfg.camera.rate_hz).round().max(1.0) as u64;
+    let mut prev_frame: Option<Frame> = None;
+    let mut pending: VecDeque<Percept> = VecDeque::new();
+    let mut path = 0.0;
+    let mut min_clear = f64::INFINITY;
+    let mut traj = vec![vehicle.position];
+    let mut events = Vec::new();
+    let mut frames = 0u64;
+    let mut compute_s = 0.0;
+    let steps = (cfg.sim.time_limit_s / dt).ceil() as u64;
+    let mut outcome = Outcome::Timeout { motif: None };
+    let mut t = 0.0;
+    for step in 0..steps {
+        t = step as f64 * dt;
+        scene.update(t, &vehicle.position, &vehicle.velocity);
+        let state = VehicleState {
+            t,
+            position_ned_m: vehicle.position,
+            velocity_ned_m_s: vehicle.velocity,
+            attitude: vehicle.pose().attitude,
+        };
+        // Camera.
+        if step % frame_every == 0 {
+            let frame = renderer.render(&scene, &vehicle.pose(), t, want_image, true);
+            frames += 1;
+            let t0 = Instant::now();
+            let mut percept = Percept {
+                ready_at: t + cfg.sim.perception_latency_s,
+                free: None,
+                threat: None,
+                depth_frame: None,
+            };
+            let mut flow_out = None;
+            if let (Some(est), Some(prev)) = (estimator.as_mut(), prev_frame.as_ref()) {
+                let truth = true_flow(prev, &frame);
+                let pair = FramePair {
+                    prev: Gray {
+                        width: intr.width,
+                        height: intr.height,
+                        data: &prev.image,
+                    },
+                    next: Gray {
+                        width: intr.width,
+                        height: intr.height,
+                        data: &frame.image,
+                    },
+                    t_prev: prev.t,
+                    t_next: frame.t,
+                    truth: Some(&truth),
+                };
+                match est.estimate(&pair) {
+                    Ok(flow) => {
+                        percept.threat = detector.update(&flow, &intr);
+                        // Lateral speed averaged over the interval the flow spans.
+                        let lateral = 0.5 * (state.camera_lateral_speed() + prev_state_lateral(prev, &state));
+                        percept.free = free_space::find(&flow, &intr, lateral, &cfg.free_space).ok().flatten();
+                        flow_out = Some(flow);
+                    }
+                    Err(_) => detector.reset(), // invalid flow is never a percept
+                }
+            }
+            if baseline.is_some() {
+                percept.depth_frame = Some(frame.clone());
+            }
+            compute_s += t0.elapsed().as_secs_f64();
+            if let Some(h) = hook.as_mut() {
+                h(&frame, flow_out.as_ref(), percept.free.as_ref(), percept.threat.as_ref());
+            }
+            pending.push_back(percept);
+            prev_frame = Some(frame);
+        }
+        // Percepts whose latency has elapsed.
+        let mut new_free = None;
+        while pending.front().is_some_and(|p| p.ready_at <= t + 1e-9) {
+            let p = pending.pop_front().expect("front");
+            let pos = [vehicle.position.x, vehicle.position.y, vehicle.position.z];
+            if let Some(th) = &p.threat {
+                events.push(Event::Threat { t, position: pos });
+                let before = dodge.count;
+                dodge.on_threat(t, th, &state, supervisor.fence());
+                if dodge.count > before {
+                    events.push(Event::Dodge { t, position: pos });
+                }
+            }
+            if let Some(f) = p.free {
+                new_free = Some(f);
+            }
+            if let (Some(b), Some(df)) = (baseline.as_mut(), p.depth_frame.as_ref()) {
+                let before = dodge.count;
+                b.observe(t, df, &state, &mut dodge, supervisor.fence());
+                if dodge.count > before {
+                    events.push(Event::Dodge { t, position: pos });
+                }
+            }
+        }
+        // Control.
+        let dodge_sp = dodge.command(t);
+        let nav_sp = if let Some(nav) = navigator.as_mut() {
+            if dodge_sp.is_some() {
+                nav.interrupt(t);
+                None
+            } else {
+                Some(nav.step(t, &state, new_free.as_ref()))
+            }
+        } else {
+            baseline.as_mut().map(|b| b.command(t, &state))
+        };
+        let decision = supervisor.arbitrate(t, &state, nav_sp, dodge_sp);
+        vehicle.set_setpoint(decision.setpoint, t);
+        let before = vehicle.position;
+        vehicle.step(t, dt);
+        path += (vehicle.position - before).norm();
+        if step % ((0.05 / dt).round().max(1.0) as u64) == 0 {
+            traj.push(vehicle.position);
+        }
+        let (dist, cat) = scene.distance(&vehicle.position);
+        min_clear = min_clear.min(dist - r);
+        if dist < r {
+            let x = vehicle.position.x;
+            let motif = match cat {
+                Category::Boundary => None,
+                _ => motif_at(scenario, x),
+            };
+            outcome = Outcome::Collision {
+                with: cat,
+                motif,
+                at: [vehicle.position.x, vehicle.position.y, -vehicle.position.z],
+            };
+            break;
+        }
+        if goal.reached(&vehicle.position) {
+            outcome = Outcome::Success;
+            break;
+        }
+    }
+    if let Outcome::Timeout { motif } = &mut outcome {
+        *motif = motif_at(scenario, vehicle.position.x + 0.5);
+    }
+    traj.push(vehicle.position);
+    RunResult {
+        scenario: scenario.name.clone(),
+        method: method.name(),
+        outcome,
+        path_length_m: path,
+        time_s: t,
+        min_clearance_m: min_clear,
+        frames,
+        compute_ms_per_frame: 1e3 * compute_s / frames.max(1) as f64,
+        dodges: dodge.count,
+        iterations: navigator.as_ref().map_or(0, |n| n.iterations),
+        trajectory: traj,
+        throw_paths: scene.throws.iter().map(|t| t.path.clone()).collect(),
+        events,
+    }
+}
+
+/// Camera lateral speed at the previous frame, from the velocity implied by the two poses.
+fn prev_state_lateral(prev: &Frame, now: &VehicleState) -> f64 {
+    let dtf = now.t - prev.t;
+    if dtf <= 0.0 {
+        return now.camera_lateral_speed();
+    }
+    let v: Vector3<f64> = (now.position_ned_m - prev.pose.position_ned_m) / dtf;
+    let vc = prev.pose.rot_world_from_camera().inverse() * v;
+    vc.x.hypot(vc.y)
+}
+
+fn error_result(s: &Scenario, m: Method, message: String) -> RunResult {
+    RunResult {
+        scenario: s.name.clone(),
+        method: m.name(),
+        outcome: Outcome::Error { message },
+        path_length_m: 0.0,
+        time_s: 0.0,
+        min_clearance_m: 0.0,
+        frames: 0,
+        compute_ms_per_frame: 0.0,
+        dodges: 0,
+        iterations: 0,
+        trajectory: vec![],
+        throw_paths: vec![],
+        events: vec![],
+    }
+}
