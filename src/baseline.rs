@@ -70,8 +70,16 @@ impl DepthPlanner {
             if px.x < 0.0 || px.y < 0.0 || px.x >= k.width as f64 || px.y >= k.height as f64 {
                 continue;
             }
-            let zp = prev.depth[px.y as usize * k.width + px.x as usize] as f64;
-            if zp > pc.z + self.cfg.motion_tolerance_m + 0.02 * pc.z {
+            // Nearest previous depth around where the point was: edges of static objects move
+            // by a pixel between frames, a moving object by much more.
+            let (pc0, pr0) = (px.x as usize, px.y as usize);
+            let mut zp = f64::INFINITY;
+            for r in pr0.saturating_sub(1)..(pr0 + 2).min(k.height) {
+                for c in pc0.saturating_sub(1)..(pc0 + 2).min(k.width) {
+                    zp = zp.min(prev.depth[r * k.width + c] as f64);
+                }
+            }
+            if zp > pc.z + self.cfg.motion_tolerance_m + 0.05 * pc.z {
                 sum += q.coords;
                 n += 1;
             }
@@ -92,26 +100,40 @@ impl DepthPlanner {
                 let v_obj = (c - c0) / dtm;
                 let r = c - o;
                 let w = v_obj - state.velocity_ned_m_s;
-                let w2 = w.norm_squared();
-                if w2 > 0.25 {
-                    let tca = -r.dot(&w) / w2;
-                    let miss = r + w * tca;
-                    if tca > 0.0
-                        && tca < self.cfg.dodge_time_to_contact_s
-                        && miss.norm() < self.cfg.dodge_miss_distance_m
-                        && dodge.active().is_none()
-                    {
-                        let mut dir = -miss;
-                        if dir.norm() < 0.05 {
-                            dir = Vector3::new(0.0, 0.0, -1.0).cross(&w).cross(&w);
-                        }
-                        // Only across the obstacle's motion.
-                        let across = dir - w * (dir.dot(&w) / w2);
-                        let d = dodge.choose_ned(across.normalize(), state, fence);
-                        dodge.start_ned(now, d);
+                // Thrown objects fall: predict the relative motion ballistically and find the
+                // closest approach within the reaction horizon.
+                let g = Vector3::new(0.0, 0.0, crate::geometry::GRAVITY_M_S2);
+                let (mut tca, mut miss) = (0.0, r);
+                let mut s = 0.0;
+                while s <= self.cfg.dodge_time_to_contact_s {
+                    let d = r + w * s + 0.5 * g * s * s;
+                    if d.norm() < miss.norm() {
+                        tca = s;
+                        miss = d;
                     }
+                    s += 0.02;
+                }
+                let closing = w.dot(&r) < 0.0;
+                tracing::debug!(t = now, tca, miss = miss.norm(), "baseline threat check");
+                if closing && tca > 0.0 && miss.norm() < self.cfg.dodge_miss_distance_m && dodge.active().is_none() {
+                    let vel_at = w + g * tca;
+                    let mut dir = -miss;
+                    if dir.norm() < 0.05 {
+                        dir = Vector3::new(0.0, 0.0, -1.0);
+                    }
+                    // Only across the obstacle's motion.
+                    let e1 = (dir - vel_at * (dir.dot(&vel_at) / vel_at.norm_squared().max(1e-9))).normalize();
+                    let e2 = vel_at.cross(&e1).normalize();
+                    let h = std::f64::consts::FRAC_1_SQRT_2;
+                    let cands = [e1, (e1 + e2) * h, (e1 - e2) * h, e2, -e2, -e1];
+                    let d = dodge.choose_ned(&cands, state, fence);
+                    tracing::debug!(t = now, tca, miss = miss.norm(), "baseline dodge");
+                    dodge.start_ned(now, d);
                 }
             }
+        }
+        if let Some(c) = moving {
+            tracing::debug!(t = now, x = c.x, y = c.y, z = c.z, "baseline moving object");
         }
         self.prev_moving = moving.map(|c| (frame.t, c));
         // Receding horizon: best open direction near the goal direction.

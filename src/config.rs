@@ -101,6 +101,11 @@ pub struct FreeSpaceConfig {
     pub min_area_fraction: f64,
     /// Lateral speed below which flow magnitude says nothing about depth.
     pub min_lateral_speed_m_s: f64,
+    /// Remove the rotational flow the gyro predicts before thresholding.
+    pub derotate: bool,
+    /// The target is the pixel nearest the image centre that is at least this fraction as deep
+    /// inside the region as its deepest point (1 = always the deepest point).
+    pub centre_depth_fraction: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -116,6 +121,9 @@ pub struct DetectorConfig {
     pub consecutive_frames: u32,
     /// Candidates in consecutive frames must lie within this image distance (normalised units).
     pub max_jump_norm: f64,
+    /// Pixels this close to the image edge (fraction of the width) are ignored: flow there
+    /// leaves the image and its uncertainty says nothing about motion.
+    pub ignore_border_fraction: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -126,9 +134,13 @@ pub struct NavigatorConfig {
     pub explore_speed_y_m_s: f64,
     /// Exploration period tau_E.
     pub explore_duration_s: f64,
-    /// Alignment gains K_p (speed per unit of normalised image offset) and period tau_F.
-    pub align_gain_x_m_s: f64,
-    pub align_gain_y_m_s: f64,
+    /// Alignment (Eq. 4): the move is K (x_F - x0) tau with K = gain * reference_width /
+    /// (angular size of the free region * tau), i.e. the free region's apparent size stands in
+    /// for its distance (a gap of about `align_reference_width_m` seen at angular size s is
+    /// about width / s away). Gains are dimensionless.
+    pub align_gain_x: f64,
+    pub align_gain_y: f64,
+    pub align_reference_width_m: f64,
     pub align_duration_s: f64,
     pub align_max_speed_m_s: f64,
     /// Heading PID on the goal direction.
@@ -303,18 +315,21 @@ impl Config {
         pos("free_space.max_sigma_px", fs.max_sigma_px)?;
         range("free_space.min_area_fraction", fs.min_area_fraction, 0.0, 1.0)?;
         pos("free_space.min_lateral_speed_m_s", fs.min_lateral_speed_m_s)?;
+        range("free_space.centre_depth_fraction", fs.centre_depth_fraction, 0.05, 1.0)?;
         let d = &self.detector;
         pos("detector.min_flow_rad_s", d.min_flow_rad_s)?;
         pos("detector.min_sigma_px", d.min_sigma_px)?;
         range("detector.min_area_fraction", d.min_area_fraction, 0.0, 1.0)?;
         range("detector.consecutive_frames", d.consecutive_frames as f64, 1.0, 10.0)?;
         pos("detector.max_jump_norm", d.max_jump_norm)?;
+        range("detector.ignore_border_fraction", d.ignore_border_fraction, 0.0, 0.4)?;
         let n = &self.navigator;
         nonneg("navigator.explore_speed_x_m_s", n.explore_speed_x_m_s)?;
         nonneg("navigator.explore_speed_y_m_s", n.explore_speed_y_m_s)?;
         pos("navigator.explore_duration_s", n.explore_duration_s)?;
-        pos("navigator.align_gain_x_m_s", n.align_gain_x_m_s)?;
-        nonneg("navigator.align_gain_y_m_s", n.align_gain_y_m_s)?;
+        pos("navigator.align_gain_x", n.align_gain_x)?;
+        nonneg("navigator.align_gain_y", n.align_gain_y)?;
+        pos("navigator.align_reference_width_m", n.align_reference_width_m)?;
         pos("navigator.align_duration_s", n.align_duration_s)?;
         pos("navigator.align_max_speed_m_s", n.align_max_speed_m_s)?;
         pos("navigator.heading_kp_1_s", n.heading_kp_1_s)?;

@@ -118,11 +118,22 @@ impl Intrinsics {
 /// normalised units per second.
 pub fn motion_field(x: f64, y: f64, z_m: f64, v: &Vector3<f64>, omega: &Vector3<f64>) -> Vector2<f64> {
     let trans = Vector2::new(x * v.z - v.x, y * v.z - v.y) / z_m;
-    let rot = Vector2::new(
+    trans + rotational_flow(x, y, omega)
+}
+
+/// The depth-independent (rotational) part of Eq. 1.
+pub fn rotational_flow(x: f64, y: f64, omega: &Vector3<f64>) -> Vector2<f64> {
+    Vector2::new(
         x * y * omega.x - (1.0 + x * x) * omega.y + y * omega.z,
         (1.0 + y * y) * omega.x - x * y * omega.y - x * omega.z,
-    );
-    trans + rot
+    )
+}
+
+/// Mean camera angular velocity (camera frame, rad/s) between two camera poses `dt_s` apart:
+/// what a gyro integrates over a frame interval.
+pub fn camera_angular_velocity(a: &Pose, b: &Pose, dt_s: f64) -> Vector3<f64> {
+    let rel = a.rot_world_from_camera().inverse() * b.rot_world_from_camera();
+    rel.scaled_axis() / dt_s
 }
 
 /// Wrap an angle to (-pi, pi].

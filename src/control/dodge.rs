@@ -55,27 +55,36 @@ impl DodgePlanner {
         self.active
     }
 
-    /// Turn an image-plane direction into NED for the current attitude, flipping it if the
-    /// manoeuvre would end within `boundary_margin_m` of the geofence.
+    /// Turn an image-plane direction into NED for the current attitude; if the manoeuvre would
+    /// end too near the geofence, the nearest rotation of it (45, 90, ... degrees in the image
+    /// plane) that does not. Reversing, toward the obstacle's side, comes last.
     pub fn plan_ned(&self, dir_img: Vector2<f64>, state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
         let rot = state.pose().rot_world_from_camera();
-        self.choose_ned((rot * Vector3::new(dir_img.x, dir_img.y, 0.0)).normalize(), state, fence)
+        let candidates: Vec<Vector3<f64>> = [0.0f64, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0]
+            .iter()
+            .map(|deg| {
+                let (s, c) = deg.to_radians().sin_cos();
+                let d = Vector2::new(c * dir_img.x - s * dir_img.y, s * dir_img.x + c * dir_img.y);
+                (rot * Vector3::new(d.x, d.y, 0.0)).normalize()
+            })
+            .collect();
+        self.choose_ned(&candidates, state, fence)
     }
 
-    /// `a` or its opposite: `a` unless it ends the manoeuvre too near the geofence and the
-    /// opposite is better.
-    pub fn choose_ned(&self, a: Vector3<f64>, state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
+    /// The first of `candidates` (in preference order, NED unit vectors) whose manoeuvre ends at
+    /// least `boundary_margin_m` inside the geofence; if none does, the one ending deepest inside.
+    pub fn choose_ned(&self, candidates: &[Vector3<f64>], state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
         let t = self.cfg.duration_s + self.cfg.brake_s;
         // Push at constant acceleration, then brake roughly linearly to rest.
         let reach = 0.5 * self.cfg.accel_m_s2 * self.cfg.duration_s * (self.cfg.duration_s + self.cfg.brake_s);
-        let end = |v: &Vector3<f64>| state.position_ned_m + state.velocity_ned_m_s * t * 0.5 + v * reach;
-        let b = -a;
-        let (ma, mb) = (fence.margin(&end(&a)), fence.margin(&end(&b)));
-        if ma >= self.cfg.boundary_margin_m || ma >= mb {
-            a
-        } else {
-            b
+        let margin = |v: &Vector3<f64>| fence.margin(&(state.position_ned_m + state.velocity_ned_m_s * t * 0.5 + v * reach));
+        if let Some(c) = candidates.iter().find(|c| margin(c) >= self.cfg.boundary_margin_m) {
+            return *c;
         }
+        *candidates
+            .iter()
+            .max_by(|a, b| margin(a).total_cmp(&margin(b)))
+            .expect("at least one candidate")
     }
 
     /// A new threat starts (or restarts) a manoeuvre.

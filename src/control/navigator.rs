@@ -18,17 +18,33 @@ use nalgebra::{Vector2, Vector3};
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub enum Phase {
-    Settle { since: f64 },
-    Explore { since: f64 },
-    Align { since: f64, velocity_body: [f64; 3] },
-    Turn { since: f64 },
-    Forward { since: f64 },
+    /// Start-up: turn to face the goal direction before the first exploration.
+    Face {
+        since: f64,
+    },
+    Settle {
+        since: f64,
+    },
+    Explore {
+        since: f64,
+    },
+    Align {
+        since: f64,
+        velocity_body: [f64; 3],
+    },
+    Turn {
+        since: f64,
+    },
+    Forward {
+        since: f64,
+    },
     Done,
 }
 
 impl Phase {
     pub fn name(&self) -> &'static str {
         match self {
+            Phase::Face { .. } => "face",
             Phase::Settle { .. } => "settle",
             Phase::Explore { .. } => "explore",
             Phase::Align { .. } => "align",
@@ -147,10 +163,13 @@ impl Navigator {
                     let v = Vector3::from(velocity_body);
                     return Setpoint::velocity(now, SetpointFrame::BodyNed, self.limit_altitude(v, state), hold_yaw);
                 }
-                Phase::Turn { since } => {
+                Phase::Face { since } | Phase::Turn { since } => {
                     let err = wrap_pi(self.goal.heading_rad - state.yaw());
                     if err.abs() < c.heading_tolerance_deg.to_radians() || now - since > TURN_TIMEOUT_S {
-                        self.phase = Phase::Forward { since: now };
+                        self.phase = match self.phase {
+                            Phase::Face { .. } => Phase::Settle { since: now },
+                            _ => Phase::Forward { since: now },
+                        };
                         continue;
                     }
                     let rate = self.heading_pid(err, now);
@@ -172,8 +191,22 @@ impl Navigator {
     /// Alignment toward the kept free-space centre (Eq. 4); none kept: no sideways move.
     fn align_phase(&mut self, now: f64, _state: &VehicleState) -> Phase {
         let c = &self.cfg;
-        let centre = self.kept.take().map(|f| f.centre).unwrap_or(Vector2::zeros());
-        let mut v = Vector3::new(0.0, c.align_gain_x_m_s * centre.x, c.align_gain_y_m_s * centre.y);
+        let kept = self.kept.take();
+        let centre = kept.as_ref().map(|f| f.centre).unwrap_or(Vector2::zeros());
+        tracing::debug!(
+            t = now,
+            x = _state.position_ned_m.x,
+            y = _state.position_ned_m.y,
+            h = _state.altitude_m(),
+            cx = centre.x,
+            cy = centre.y,
+            found = kept.is_some(),
+            "align"
+        );
+        // Apparent size of the free region (normalised units): its inscribed diameter.
+        let size = kept.as_ref().map_or(1.0, |f| (2.0 * f.inner_radius_norm).max(1e-3));
+        let k = c.align_reference_width_m / (size * c.align_duration_s);
+        let mut v = Vector3::new(0.0, c.align_gain_x * k * centre.x, c.align_gain_y * k * centre.y);
         let n = v.norm();
         if n > c.align_max_speed_m_s {
             v *= c.align_max_speed_m_s / n;
@@ -237,6 +270,7 @@ mod tests {
             centre_px: [0.0, 0.0],
             area_fraction: 0.3,
             inner_radius_px: 10.0,
+            inner_radius_norm: 0.35,
             contour: vec![],
             threshold_px: 1.0,
         }
@@ -273,10 +307,16 @@ mod tests {
         }
         // Settling passes at once for a vehicle at rest.
         assert_eq!(&seen[..4], &["explore", "align", "forward", "explore"][..], "{seen:?}");
-        assert_eq!(explore_dirs, vec![(1.0, 1.0), (-1.0, -1.0)], "signs alternate every iteration");
+        assert_eq!(
+            explore_dirs[..3],
+            [(1.0, 1.0), (-1.0, -1.0), (1.0, 1.0)],
+            "signs alternate every iteration"
+        );
         let v = align_v.unwrap();
+        // Free region of apparent size 0.7 (normalised): K = 0.7 m / (0.7 tau).
+        let expected = cfg.align_gain_x * cfg.align_reference_width_m / (0.7 * cfg.align_duration_s) * 0.3;
         assert!(
-            v.y > 0.0 && (v.y - cfg.align_gain_x_m_s * 0.3).abs() < 1e-9,
+            v.y > 0.0 && (v.y - expected.min(cfg.align_max_speed_m_s)).abs() < 1e-9,
             "aligns toward free space: {v:?}"
         );
     }

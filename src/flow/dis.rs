@@ -84,9 +84,9 @@ impl FlowEstimator for DisFlow {
                         sv[i] = 0.05 + self.fb_gain * (f[1] + bk[1]).abs();
                     }
                     None => {
-                        // Leaves the image: no evidence either way.
-                        su[i] = 4.0;
-                        sv[i] = 4.0;
+                        // Leaves the image: no consistency check possible; one pixel of doubt.
+                        su[i] = 0.05 + self.fb_gain;
+                        sv[i] = 0.05 + self.fb_gain;
                     }
                 }
             }

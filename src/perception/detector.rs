@@ -1,11 +1,17 @@
 //! Dynamic-obstacle detector (paper Sec. III-B): a moving obstacle makes flow that is both
 //! large and uncertain (it occludes as it moves). A blob of such pixels that persists for
-//! `consecutive_frames` frames running raises a threat. Flow magnitude is measured relative to
-//! the image's median flow, which removes most of the rotational flow the airframe makes.
+//! `consecutive_frames` frames running raises a threat.
+//!
+//! "Large" is measured on the part of the flow that no static point can make: the gyro's
+//! rotational flow is removed, and so is the component along the epipolar direction that the
+//! camera's own translation (from telemetry) gives every static point (paper Eq. 1: static
+//! translational flow at x is parallel to (x Vz - Vx, y Vz - Vy), of either length). A near
+//! static obstacle then does not look like a moving one, however fast the vehicle flies.
 
-use super::median_flow;
+use super::EgoMotion;
 use crate::config::DetectorConfig;
 use crate::flow::FlowField;
+use crate::geometry::rotational_flow;
 use crate::geometry::Intrinsics;
 use nalgebra::Vector2;
 
@@ -15,7 +21,7 @@ pub struct Threat {
     pub t: f64,
     /// Blob centroid, normalised image coordinates.
     pub centre: Vector2<f64>,
-    /// Blob mean image motion, normalised units per second (median flow removed).
+    /// Blob mean image motion not explained by the static scene, normalised units per second.
     pub image_velocity: Vector2<f64>,
     pub area_fraction: f64,
     /// Bounding box in pixels (c0, r0, c1, r1).
@@ -32,12 +38,35 @@ pub struct Candidate {
 }
 
 /// Find the largest blob of high-flow, high-uncertainty pixels in one flow field.
-pub fn candidate(flow: &FlowField, k: &Intrinsics, cfg: &DetectorConfig) -> Option<Candidate> {
+/// The flow at pixel `i` that the static scene cannot explain, pixels: gyro rotation removed,
+/// then the component along the static epipolar direction.
+pub fn independent_flow(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, i: usize) -> [f64; 2] {
+    let w = flow.width;
+    let n = k.normalise((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+    let rf = rotational_flow(n.x, n.y, &ego.omega_cam_rad_s);
+    let u = flow.u[i] as f64 - rf.x * k.fx * flow.dt_s;
+    let v = flow.v[i] as f64 - rf.y * k.fy * flow.dt_s;
+    let vc = &ego.velocity_cam_m_s;
+    let (ex, ey) = (n.x * vc.z - vc.x, n.y * vc.z - vc.y);
+    let el = ex.hypot(ey);
+    if el < 1e-3 {
+        return [u, v];
+    }
+    let along = (u * ex + v * ey) / el;
+    [u - along * ex / el, v - along * ey / el]
+}
+
+pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Option<Candidate> {
     let (w, h) = (flow.width, flow.height);
-    let (mu, mv) = median_flow(flow);
-    let thresh_px = (cfg.min_flow_rad_s * k.fx * flow.dt_s) as f32;
+    let thresh_px = cfg.min_flow_rad_s * k.fx * flow.dt_s;
+    let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
+    let indep: Vec<[f64; 2]> = (0..w * h).map(|i| independent_flow(flow, k, ego, i)).collect();
     let hot: Vec<bool> = (0..w * h)
-        .map(|i| (flow.u[i] - mu).hypot(flow.v[i] - mv) > thresh_px && flow.sigma(i) > cfg.min_sigma_px as f32)
+        .map(|i| {
+            let (c, r) = (i % w, i / w);
+            let inside = c >= border && r >= border && c + border < w && r + border < h;
+            inside && indep[i][0].hypot(indep[i][1]) > thresh_px && flow.sigma(i) > cfg.min_sigma_px as f32
+        })
         .collect();
     // Connected components (4-neighbour flood fill) on the hot mask.
     let mut seen = vec![false; w * h];
@@ -56,8 +85,8 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, cfg: &DetectorConfig) -> Opti
             n += 1;
             sx += c as f64 + 0.5;
             sy += r as f64 + 0.5;
-            su += (flow.u[i] - mu) as f64;
-            sv += (flow.v[i] - mv) as f64;
+            su += indep[i][0];
+            sv += indep[i][1];
             bb = [bb[0].min(c), bb[1].min(r), bb[2].max(c + 1), bb[3].max(r + 1)];
             let mut push = |j: usize| {
                 if hot[j] && !seen[j] {
@@ -119,8 +148,8 @@ impl DynamicDetector {
     }
 
     /// Feed the flow of one frame pair; a threat once the candidate has persisted.
-    pub fn update(&mut self, flow: &FlowField, k: &Intrinsics) -> Option<Threat> {
-        self.update_with(candidate(flow, k, &self.cfg), flow.t)
+    pub fn update(&mut self, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion) -> Option<Threat> {
+        self.update_with(candidate(flow, k, ego, &self.cfg), flow.t)
     }
 
     /// Same, from an already-computed candidate (for tests and replay).
@@ -132,7 +161,7 @@ impl DynamicDetector {
         let near_last = self.last.is_none_or(|p| (p - c.centre).norm() <= self.cfg.max_jump_norm);
         self.streak = if near_last { self.streak + 1 } else { 1 };
         self.last = Some(c.centre);
-        (self.streak >= self.cfg.consecutive_frames).then(|| Threat {
+        (self.streak >= self.cfg.consecutive_frames).then_some(Threat {
             t,
             centre: c.centre,
             image_velocity: c.image_velocity,
@@ -146,6 +175,13 @@ impl DynamicDetector {
 mod tests {
     use super::*;
     use crate::config::Config;
+    use nalgebra::Vector3;
+
+    /// Camera moving right at 0.3 m/s (static flow points left, along -x).
+    const EGO: EgoMotion = EgoMotion {
+        velocity_cam_m_s: Vector3::new(0.3, 0.0, 0.0),
+        omega_cam_rad_s: Vector3::new(0.0, 0.0, 0.0),
+    };
 
     fn flow_with_blob(t: f64, at: Option<(usize, usize)>) -> FlowField {
         let (w, h) = (160, 120);
@@ -163,7 +199,7 @@ mod tests {
         if let Some((cx, cy)) = at {
             for r in cy - 5..cy + 5 {
                 for c in cx - 5..cx + 5 {
-                    f.u[r * w + c] = -12.0;
+                    f.v[r * w + c] = -12.0;
                     f.sigma_u[r * w + c] = 3.0;
                 }
             }
@@ -177,18 +213,40 @@ mod tests {
         let k = Intrinsics::from_hfov(160, 120, 80.0);
         let mut d = DynamicDetector::new(cfg.detector.clone());
         assert!(
-            d.update(&flow_with_blob(0.0, Some((100, 60))), &k).is_none(),
+            d.update(&flow_with_blob(0.0, Some((100, 60))), &k, &EGO).is_none(),
             "one frame is not enough"
         );
         let th = d
-            .update(&flow_with_blob(0.07, Some((98, 60))), &k)
+            .update(&flow_with_blob(0.07, Some((98, 60))), &k, &EGO)
             .expect("second frame running fires");
-        assert!(th.centre.x > 0.0 && th.image_velocity.x < 0.0);
+        assert!(th.centre.x > 0.0 && th.image_velocity.y < 0.0);
         // A gap in the run resets it.
         let mut d = DynamicDetector::new(cfg.detector.clone());
-        assert!(d.update(&flow_with_blob(0.0, Some((100, 60))), &k).is_none());
-        assert!(d.update(&flow_with_blob(0.07, None), &k).is_none());
-        assert!(d.update(&flow_with_blob(0.13, Some((100, 60))), &k).is_none());
+        assert!(d.update(&flow_with_blob(0.0, Some((100, 60))), &k, &EGO).is_none());
+        assert!(d.update(&flow_with_blob(0.07, None), &k, &EGO).is_none());
+        assert!(d.update(&flow_with_blob(0.13, Some((100, 60))), &k, &EGO).is_none());
+    }
+
+    #[test]
+    fn a_near_static_obstacle_is_not_a_threat() {
+        // Large, uncertain flow, but along the direction the camera's own motion gives static
+        // points: a near tree seen during a sideways move.
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut f = flow_with_blob(0.0, None);
+        for r in 55..65 {
+            for c in 95..105 {
+                f.u[r * 160 + c] = -15.0;
+                f.sigma_u[r * 160 + c] = 3.0;
+            }
+        }
+        assert!(candidate(&f, &k, &EGO, &cfg.detector).is_none());
+        // The same blob with the camera at rest is unexplained motion.
+        let still = EgoMotion {
+            velocity_cam_m_s: Vector3::zeros(),
+            ..EGO
+        };
+        assert!(candidate(&f, &k, &still, &cfg.detector).is_some());
     }
 
     #[test]
@@ -197,10 +255,10 @@ mod tests {
         let k = Intrinsics::from_hfov(160, 120, 80.0);
         let mut f = flow_with_blob(0.0, Some((100, 60)));
         f.sigma_u.iter_mut().for_each(|s| *s = 0.1);
-        assert!(candidate(&f, &k, &cfg.detector).is_none());
+        assert!(candidate(&f, &k, &EGO, &cfg.detector).is_none());
         // Uncertain but slow (textureless) is not a threat either.
         let mut f = flow_with_blob(0.0, None);
         f.sigma_u.iter_mut().for_each(|s| *s = 3.0);
-        assert!(candidate(&f, &k, &cfg.detector).is_none());
+        assert!(candidate(&f, &k, &EGO, &cfg.detector).is_none());
     }
 }

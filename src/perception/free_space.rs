@@ -1,14 +1,19 @@
 //! Free space (paper Sec. III-A): after a sideways exploratory move, flow magnitude is
 //! inversely proportional to depth (Eq. 1 with V_z = 0, small rotation), so the largest
 //! connected region of *low* flow is the farthest open space. Flow that the uncertainty marks
-//! unreliable is not counted as free. The region's centre is its deepest interior point (the
-//! maximum of its distance transform), which stays inside non-convex gaps where a centroid
-//! might not.
+//! unreliable is not counted as free.
+//!
+//! The target is taken from the region's distance transform rather than its centroid (which can
+//! fall outside a non-convex gap): of the pixels at least `centre_depth_fraction` as deep inside
+//! the region as its deepest point, the one nearest the image centre. For a small, far gap that
+//! is its middle; when the region already surrounds the optical axis (open space, or a gap the
+//! vehicle is about to pass) it is the axis itself, so the vehicle does not wander.
 
+use super::EgoMotion;
 use crate::config::FreeSpaceConfig;
 use crate::flow::FlowField;
-use crate::geometry::Intrinsics;
-use nalgebra::Vector2;
+use crate::geometry::{rotational_flow, Intrinsics};
+use nalgebra::{Vector2, Vector3};
 use opencv::core::{Mat, Point, Vector, CV_8U};
 use opencv::imgproc;
 use opencv::prelude::*;
@@ -22,8 +27,9 @@ pub struct FreeSpace {
     /// Centre in pixels of the flow image.
     pub centre_px: [f64; 2],
     pub area_fraction: f64,
-    /// Radius of the largest disc inside the region, pixels.
+    /// Radius of the largest disc inside the region, pixels and normalised units.
     pub inner_radius_px: f64,
+    pub inner_radius_norm: f64,
     /// Outer contour of the region, pixels.
     pub contour: Vec<[i32; 2]>,
     /// Flow threshold used, pixels over the frame interval.
@@ -43,10 +49,18 @@ pub fn threshold_px(k: &Intrinsics, lateral_speed_m_s: f64, dt_s: f64, cfg: &Fre
 }
 
 /// The free-space mask: 255 where free.
-pub fn free_mask(flow: &FlowField, thresh_px: f64, cfg: &FreeSpaceConfig) -> Vec<u8> {
+pub fn free_mask(flow: &FlowField, k: &Intrinsics, thresh_px: f64, omega_cam: &Vector3<f64>, cfg: &FreeSpaceConfig) -> Vec<u8> {
+    let w = flow.width;
     (0..flow.width * flow.height)
         .map(|i| {
-            let free = (flow.magnitude(i) as f64) < thresh_px && (flow.sigma(i) as f64) < cfg.max_sigma_px;
+            let (mut u, mut v) = (flow.u[i] as f64, flow.v[i] as f64);
+            if cfg.derotate {
+                let n = k.normalise((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                let rf = rotational_flow(n.x, n.y, omega_cam);
+                u -= rf.x * k.fx * flow.dt_s;
+                v -= rf.y * k.fy * flow.dt_s;
+            }
+            let free = u.hypot(v) < thresh_px && (flow.sigma(i) as f64) < cfg.max_sigma_px;
             if free {
                 255
             } else {
@@ -58,9 +72,9 @@ pub fn free_mask(flow: &FlowField, thresh_px: f64, cfg: &FreeSpaceConfig) -> Vec
 
 /// Find the largest free region. `lateral_speed_m_s` is the camera's speed in its own x-y
 /// plane during the frame interval (from telemetry).
-pub fn find(flow: &FlowField, k: &Intrinsics, lateral_speed_m_s: f64, cfg: &FreeSpaceConfig) -> Result<Option<FreeSpace>, FreeSpaceError> {
-    let thresh = threshold_px(k, lateral_speed_m_s, flow.dt_s, cfg);
-    let mask = free_mask(flow, thresh, cfg);
+pub fn find(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &FreeSpaceConfig) -> Result<Option<FreeSpace>, FreeSpaceError> {
+    let thresh = threshold_px(k, ego.lateral_speed_m_s(), flow.dt_s, cfg);
+    let mask = free_mask(flow, k, thresh, &ego.omega_cam_rad_s, cfg);
     let (w, h) = (flow.width as i32, flow.height as i32);
     let m = Mat::new_rows_cols_with_data(h, w, &mask)?;
     // Remove speckle: open with a 3x3 kernel.
@@ -114,7 +128,22 @@ pub fn find(flow: &FlowField, k: &Intrinsics, lateral_speed_m_s: f64, cfg: &Free
             bi = i;
         }
     }
-    let (cc, cr) = ((bi as i32 % pw) - 1, (bi as i32 / pw) - 1);
+    let _ = bi;
+    // Nearest sufficiently deep pixel to the image centre.
+    let need = bd * cfg.centre_depth_fraction as f32;
+    let (icx, icy) = (k.cx - 0.5 + 1.0, k.cy - 0.5 + 1.0);
+    let (mut ti, mut td) = (0usize, f64::INFINITY);
+    for (i, &v) in d.iter().enumerate() {
+        if v >= need {
+            let (x, y) = ((i as i32 % pw) as f64, (i as i32 / pw) as f64);
+            let dd = (x - icx).powi(2) + (y - icy).powi(2);
+            if dd < td {
+                td = dd;
+                ti = i;
+            }
+        }
+    }
+    let (cc, cr) = ((ti as i32 % pw) - 1, (ti as i32 / pw) - 1);
     let mut contours: Vector<Vector<Point>> = Vector::new();
     let mut rm8 = Mat::default();
     rm.convert_to(&mut rm8, CV_8U, 1.0, 0.0)?;
@@ -137,6 +166,7 @@ pub fn find(flow: &FlowField, k: &Intrinsics, lateral_speed_m_s: f64, cfg: &Free
         centre_px,
         area_fraction,
         inner_radius_px: bd as f64,
+        inner_radius_norm: bd as f64 / k.fx,
         contour,
         threshold_px: thresh,
     }))
@@ -183,15 +213,53 @@ mod tests {
         let cfg = Config::default_config();
         let k = Intrinsics::from_hfov(160, 120, 80.0);
         let f = synthetic(160, 120);
-        let fs = find(&f, &k, 0.4, &cfg.free_space).unwrap().expect("found");
-        assert!(
-            (fs.centre_px[0] - 110.5).abs() <= 2.0 && (fs.centre_px[1] - 40.5).abs() <= 2.0,
-            "{:?}",
-            fs.centre_px
-        );
+        let fs = find(
+            &f,
+            &k,
+            &EgoMotion {
+                velocity_cam_m_s: Vector3::new(0.4, 0.0, 0.0),
+                omega_cam_rad_s: Vector3::zeros(),
+            },
+            &cfg.free_space,
+        )
+        .unwrap()
+        .expect("found");
+        // Inside the big disc (radius 25 at (110.5, 40.5)), within the deep core (30 % of the
+        // radius), on the side toward the image centre.
+        let off = (fs.centre_px[0] - 110.5).hypot(fs.centre_px[1] - 40.5);
+        assert!(off <= 0.3 * 25.0 + 1.5, "{:?}", fs.centre_px);
+        assert!(fs.centre_px[0] < 110.5 && fs.centre_px[1] > 40.5, "{:?}", fs.centre_px);
         assert!(fs.centre.x > 0.0 && fs.centre.y < 0.0, "right of and above the optical axis");
         assert!(fs.inner_radius_px > 20.0);
         assert!(!fs.contour.is_empty());
+    }
+
+    #[test]
+    fn target_is_the_optical_axis_when_the_region_surrounds_it() {
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let n = 160 * 120;
+        let mut f = FlowField {
+            width: 160,
+            height: 120,
+            t: 0.0,
+            dt_s: 0.1,
+            u: vec![9.0; n],
+            v: vec![0.0; n],
+            sigma_u: vec![0.1; n],
+            sigma_v: vec![0.1; n],
+        };
+        for r in 10..110 {
+            for c in 20..150 {
+                f.u[r * 160 + c] = 0.1;
+            }
+        }
+        let ego = EgoMotion {
+            velocity_cam_m_s: Vector3::new(0.4, 0.0, 0.0),
+            omega_cam_rad_s: Vector3::zeros(),
+        };
+        let fs = find(&f, &k, &ego, &cfg.free_space).unwrap().expect("found");
+        assert!(fs.centre.norm() < 0.02, "{:?}", fs.centre);
     }
 
     #[test]
@@ -209,6 +277,16 @@ mod tests {
             sigma_u: vec![0.1; n],
             sigma_v: vec![0.1; n],
         };
-        assert!(find(&f, &k, 0.4, &cfg.free_space).unwrap().is_none());
+        assert!(find(
+            &f,
+            &k,
+            &EgoMotion {
+                velocity_cam_m_s: Vector3::new(0.4, 0.0, 0.0),
+                omega_cam_rad_s: Vector3::zeros()
+            },
+            &cfg.free_space
+        )
+        .unwrap()
+        .is_none());
     }
 }

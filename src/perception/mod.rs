@@ -6,6 +6,23 @@ pub mod detector;
 pub mod free_space;
 
 use crate::flow::FlowField;
+use nalgebra::Vector3;
+
+/// The camera's motion over a flow interval, from telemetry (velocity) and the gyro.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EgoMotion {
+    /// Mean camera velocity over the interval, camera frame, m/s.
+    pub velocity_cam_m_s: Vector3<f64>,
+    /// Mean angular velocity, camera frame, rad/s.
+    pub omega_cam_rad_s: Vector3<f64>,
+}
+
+impl EgoMotion {
+    /// Speed in the camera's x-y plane: what makes flow proportional to inverse depth.
+    pub fn lateral_speed_m_s(&self) -> f64 {
+        self.velocity_cam_m_s.x.hypot(self.velocity_cam_m_s.y)
+    }
+}
 
 /// Median of a sample (NaN-free input).
 pub(crate) fn median(mut xs: Vec<f32>) -> f32 {
@@ -18,7 +35,7 @@ pub(crate) fn median(mut xs: Vec<f32>) -> f32 {
 }
 
 /// Median flow (u, v) over a sparse grid of pixels: the image-wide (mostly rotational) part.
-pub(crate) fn median_flow(f: &FlowField) -> (f32, f32) {
+pub fn median_flow(f: &FlowField) -> (f32, f32) {
     let step = (f.width * f.height / 2000).max(1);
     let us: Vec<f32> = f.u.iter().step_by(step).copied().collect();
     let vs: Vec<f32> = f.v.iter().step_by(step).copied().collect();

@@ -71,10 +71,10 @@ pub fn svg(s: &Scenario, runs: &[&RunResult]) -> String {
                     }
                 }
             }
-            Motif::GapWall { x_m, hole, .. } => {
-                let (lo, hi) = hole
+            Motif::GapWall { x_m, hole_y_m, .. } => {
+                let (lo, hi) = hole_y_m
                     .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[0]), hi.max(p[0])));
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| (lo.min(*y), hi.max(*y)));
                 let _ = writeln!(
                     o,
                     r##"<line x1="{0}" y1="{1}" x2="{0}" y2="{2}" stroke="#a55" stroke-width="5"/>"##,

@@ -2,7 +2,7 @@
 //! what each pixel sees; between two frames the exact optical flow (moving objects included)
 //! and an occlusion mask.
 
-use super::scene::{Scene, Shape};
+use super::scene::Scene;
 use crate::geometry::{Intrinsics, Pose};
 use nalgebra::{Point3, Vector3};
 
@@ -31,8 +31,10 @@ pub struct TrueFlow {
     pub height: usize,
     pub u: Vec<f32>,
     pub v: Vec<f32>,
-    /// The point is hidden or out of view in the second frame.
+    /// The point is hidden behind something nearer in the second frame.
     pub occluded: Vec<bool>,
+    /// The point leaves the image (or has no surface) in the second frame.
+    pub out_of_view: Vec<bool>,
 }
 
 /// Precomputed camera rays for one intrinsics.
@@ -159,13 +161,14 @@ impl Renderer {
 
 /// Exact flow of every pixel of `a` into frame `b`: each surface point seen in `a` is moved
 /// with its object to `b`'s time and projected with `b`'s pose. Pixels whose point is out of
-/// view or hidden behind something nearer in `b` are marked occluded.
+/// view are marked out of view; those hidden behind something nearer in `b`, occluded.
 pub fn true_flow(a: &Frame, b: &Frame) -> TrueFlow {
     let k = &a.intrinsics;
     let n = k.width * k.height;
     let mut u = vec![0f32; n];
     let mut v = vec![0f32; n];
-    let mut occluded = vec![true; n];
+    let mut occluded = vec![false; n];
+    let mut out_of_view = vec![true; n];
     let rot_b = b.pose.rot_world_from_camera().inverse();
     for r in 0..k.height {
         for c in 0..k.width {
@@ -184,6 +187,7 @@ pub fn true_flow(a: &Frame, b: &Frame) -> TrueFlow {
             if cb < 0.0 || rb < 0.0 || cb >= k.width as f64 || rb >= k.height as f64 {
                 continue;
             }
+            out_of_view[i] = false;
             let j = rb as usize * k.width + cb as usize;
             let zb = b.depth[j] as f64;
             occluded[i] = zb < pc.z - (0.03 * pc.z + 0.03);
@@ -195,10 +199,91 @@ pub fn true_flow(a: &Frame, b: &Frame) -> TrueFlow {
         u,
         v,
         occluded,
+        out_of_view,
     }
 }
 
-/// Shape helper used by tests and plots: does the scene contain a wall?
-pub fn has_wall(scene: &Scene) -> bool {
-    scene.objects.iter().any(|o| matches!(o.shape, Shape::Wall { .. }))
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{attitude_from_accel, camera_angular_velocity, motion_field, rot_body_from_camera};
+    use crate::sim::scenario::Texture;
+    use crate::sim::scene::{Category, Object, Shape};
+    use nalgebra::{Rotation3, UnitQuaternion};
+
+    fn plane_scene() -> Scene {
+        Scene {
+            objects: vec![Object {
+                shape: Shape::Plane {
+                    normal: Vector3::new(-1.0, 0.0, 0.0),
+                    offset: -5.0,
+                },
+                texture: Texture::Rock,
+                category: Category::Boundary,
+                origin: Point3::origin(),
+                bounds: None,
+            }],
+            throws: vec![],
+            texture_seed: 1,
+            length_m: 10.0,
+            width_m: 10.0,
+            height_m: 10.0,
+        }
+    }
+
+    #[test]
+    fn renderer_flow_equals_the_analytic_motion_field_on_a_plane() {
+        let k = Intrinsics::from_hfov(80, 60, 80.0);
+        let r = Renderer::new(k);
+        let scene = plane_scene();
+        let a = Pose::new(Point3::new(0.0, 0.0, -1.0), attitude_from_accel(&Vector3::zeros(), 0.0));
+        let dt = 1e-3;
+        let v_cam = Vector3::new(0.4, -0.2, 1.0);
+        let w_cam = Vector3::new(0.3, -0.5, 0.2);
+        let rwc_a = a.rot_world_from_camera();
+        let rwc_b = rwc_a * Rotation3::new(w_cam * dt);
+        let b = Pose::new(
+            a.position_ned_m + rwc_a * (v_cam * dt),
+            UnitQuaternion::from_rotation_matrix(&(rwc_b * rot_body_from_camera().inverse())),
+        );
+        let wc = camera_angular_velocity(&a, &b, dt);
+        assert!((wc - w_cam).norm() < 1e-9, "gyro helper recovers the rate: {wc:?}");
+        let fa = r.render(&scene, &a, 0.0, false, true);
+        let fb = r.render(&scene, &b, dt, false, true);
+        let tf = true_flow(&fa, &fb);
+        let mut checked = 0;
+        for row in (0..k.height).step_by(7) {
+            for col in (0..k.width).step_by(7) {
+                let i = row * k.width + col;
+                let n = k.normalise(col as f64 + 0.5, row as f64 + 0.5);
+                let m = motion_field(n.x, n.y, fa.depth[i] as f64, &v_cam, &w_cam);
+                let (eu, ev) = (m.x * k.fx * dt, m.y * k.fy * dt);
+                let err = (tf.u[i] as f64 - eu).hypot(tf.v[i] as f64 - ev);
+                assert!(
+                    err < 0.02 * eu.hypot(ev) + 1e-4,
+                    "pixel ({col},{row}): {} {} vs {eu} {ev}",
+                    tf.u[i],
+                    tf.v[i]
+                );
+                assert!(!tf.occluded[i] && !tf.out_of_view[i]);
+                checked += 1;
+            }
+        }
+        assert!(checked > 50);
+    }
+
+    #[test]
+    fn depth_is_along_the_optical_axis() {
+        let k = Intrinsics::from_hfov(64, 48, 90.0);
+        let f = Renderer::new(k).render(
+            &plane_scene(),
+            &Pose::new(Point3::new(0.0, 0.0, -1.0), attitude_from_accel(&Vector3::zeros(), 0.0)),
+            0.0,
+            true,
+            true,
+        );
+        // A fronto-parallel plane 5 m ahead: depth 5 everywhere.
+        assert!(f.depth.iter().all(|z| (z - 5.0).abs() < 1e-4));
+        assert!(f.image.iter().any(|&p| p > 128) && f.image.iter().any(|&p| p < 128), "textured");
+    }
 }

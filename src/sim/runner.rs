@@ -13,10 +13,11 @@ use crate::control::navigator::Navigator;
 use crate::control::supervisor::Supervisor;
 use crate::control::{Geofence, Goal, VehicleState};
 use crate::flow::{FlowEstimator, FlowField, FlowKind, FramePair, Gray};
-use crate::geometry::Intrinsics;
+use crate::geometry::{camera_angular_velocity, Intrinsics};
 use crate::perception::detector::{DynamicDetector, Threat};
 use crate::perception::free_space::{self, FreeSpace};
-use nalgebra::{Point3, Vector3};
+use crate::perception::EgoMotion;
+use nalgebra::Point3;
 use std::collections::VecDeque;
 use std::time::Instant;
 
@@ -259,10 +260,19 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
                 };
                 match est.estimate(&pair) {
                     Ok(flow) => {
-                        percept.threat = detector.update(&flow, &intr);
-                        // Lateral speed averaged over the interval the flow spans.
-                        let lateral = 0.5 * (state.camera_lateral_speed() + prev_state_lateral(prev, &state));
-                        percept.free = free_space::find(&flow, &intr, lateral, &cfg.free_space).ok().flatten();
+                        if tracing::enabled!(tracing::Level::DEBUG) {
+                            debug_dynamic(&scene, &frame, &flow, &intr);
+                        }
+                        // Mean velocity over the interval the flow spans (telemetry), in the
+                        // camera frame; rotation as a gyro integrates it.
+                        let dtf = frame.t - prev.t;
+                        let ego = EgoMotion {
+                            velocity_cam_m_s: prev.pose.rot_world_from_camera().inverse()
+                                * ((frame.pose.position_ned_m - prev.pose.position_ned_m) / dtf),
+                            omega_cam_rad_s: camera_angular_velocity(&prev.pose, &frame.pose, dtf),
+                        };
+                        percept.threat = detector.update(&flow, &intr, &ego);
+                        percept.free = free_space::find(&flow, &intr, &ego, &cfg.free_space).ok().flatten();
                         flow_out = Some(flow);
                     }
                     Err(_) => detector.reset(), // invalid flow is never a percept
@@ -363,17 +373,6 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
     }
 }
 
-/// Camera lateral speed at the previous frame, from the velocity implied by the two poses.
-fn prev_state_lateral(prev: &Frame, now: &VehicleState) -> f64 {
-    let dtf = now.t - prev.t;
-    if dtf <= 0.0 {
-        return now.camera_lateral_speed();
-    }
-    let v: Vector3<f64> = (now.position_ned_m - prev.pose.position_ned_m) / dtf;
-    let vc = prev.pose.rot_world_from_camera().inverse() * v;
-    vc.x.hypot(vc.y)
-}
-
 fn error_result(s: &Scenario, m: Method, message: String) -> RunResult {
     RunResult {
         scenario: s.name.clone(),
@@ -389,5 +388,32 @@ fn error_result(s: &Scenario, m: Method, message: String) -> RunResult {
         trajectory: vec![],
         throw_paths: vec![],
         events: vec![],
+    }
+}
+
+/// Debug log: how the moving objects look to perception (flow relative to the image median,
+/// in rad/s, and uncertainty), to tune the detector.
+fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics) {
+    let (mu, mv) = crate::perception::median_flow(flow);
+    let mut n = 0usize;
+    let (mut mag, mut sig, mut maxmag) = (0.0, 0.0, 0f64);
+    for (i, &o) in frame.object.iter().enumerate() {
+        if o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic {
+            n += 1;
+            let m = ((flow.u[i] - mu).hypot(flow.v[i] - mv) as f64) / k.fx / flow.dt_s;
+            mag += m;
+            maxmag = maxmag.max(m);
+            sig += flow.sigma(i) as f64;
+        }
+    }
+    if n > 0 {
+        tracing::debug!(
+            t = frame.t,
+            pixels = n,
+            mean_rad_s = mag / n as f64,
+            max_rad_s = maxmag,
+            mean_sigma_px = sig / n as f64,
+            "moving object in view"
+        );
     }
 }

@@ -62,19 +62,28 @@ pub enum Texture {
 pub enum Motif {
     /// Trees and boxes standing on the floor.
     StaticObstacles { obstacles: Vec<StaticObstacle> },
-    /// A wall across the whole corridor at `x_m`, with one hole: a simple polygon of [y, h]
-    /// vertices (non-convex allowed).
+    /// A wall across the whole corridor at `x_m`, with one hole: a simple polygon whose
+    /// vertices are (`hole_y_m[i]`, `hole_h_m[i]`) (non-convex allowed).
     GapWall {
         x_m: f64,
         thickness_m: f64,
         texture: Texture,
-        hole: Vec<[f64; 2]>,
+        hole_y_m: Vec<f64>,
+        hole_h_m: Vec<f64>,
     },
     /// Objects thrown at the vehicle's predicted position when it comes within range.
     Dynamic { throws: Vec<Throw> },
 }
 
 impl Motif {
+    /// The gap wall's hole as [y, h] vertices.
+    pub fn hole(&self) -> Option<Vec<[f64; 2]>> {
+        match self {
+            Motif::GapWall { hole_y_m, hole_h_m, .. } => Some(hole_y_m.iter().zip(hole_h_m).map(|(y, h)| [*y, *h]).collect()),
+            _ => None,
+        }
+    }
+
     pub fn kind_name(&self) -> &'static str {
         match self {
             Motif::StaticObstacles { .. } => "static",
@@ -116,7 +125,7 @@ pub struct Throw {
     /// Launch point [x, y, h].
     pub from: [f64; 3],
     pub speed_m_s: f64,
-    /// Thrown when the vehicle is this close (along the corridor) to the launch point.
+    /// Thrown when the vehicle comes this close to the launch point (never once it has passed).
     pub trigger_distance_m: f64,
     pub texture: Texture,
 }
@@ -186,15 +195,19 @@ impl Scenario {
         for (i, m) in self.motifs.iter().enumerate() {
             match m {
                 Motif::GapWall {
-                    x_m, thickness_m, hole, ..
+                    x_m,
+                    thickness_m,
+                    hole_y_m,
+                    hole_h_m,
+                    ..
                 } => {
-                    if hole.len() < 3 {
+                    if hole_y_m.len() != hole_h_m.len() || hole_y_m.len() < 3 {
                         return bad(
-                            format!("motif {i} (gap_wall) hole has {} vertices", hole.len()),
-                            "give the hole at least 3 [y, h] vertices",
+                            format!("motif {i} (gap_wall) hole has {} y and {} h values", hole_y_m.len(), hole_h_m.len()),
+                            "give hole_y_m and hole_h_m the same length, at least 3",
                         );
                     }
-                    if !(*x_m > 0.0 && *x_m < c.length_m) || !(*thickness_m > 0.0) {
+                    if !(*x_m > 0.0 && *x_m < c.length_m && *thickness_m > 0.0) {
                         return bad(
                             format!("motif {i} (gap_wall) x_m = {x_m}, thickness_m = {thickness_m}"),
                             "place the wall inside the corridor with thickness > 0",
@@ -360,27 +373,33 @@ fn gen_gap(rng: &mut Rng, x0: f64, len: f64, c: &Corridor) -> Motif {
     let ch = rng.range(0.9, 1.8);
     let hole: Vec<[f64; 2]> = raw.iter().map(|p| [cy + p[0] * scale, (ch + p[1] * scale).max(0.2)]).collect();
     let _ = c;
+    let round = |v: f64| (v * 1000.0).round() / 1000.0;
     Motif::GapWall {
         x_m: x0 + len * 0.6,
         thickness_m: 0.05,
         texture: Texture::Rock,
-        hole,
+        hole_y_m: hole.iter().map(|p| round(p[0])).collect(),
+        hole_h_m: hole.iter().map(|p| round(p[1])).collect(),
     }
 }
 
-fn gen_dynamic(rng: &mut Rng, x0: f64, len: f64, c: &Corridor) -> Motif {
+fn gen_dynamic(rng: &mut Rng, x0: f64, len: f64, _c: &Corridor) -> Motif {
     let n = 1 + rng.index(2);
     let throws = (0..n)
         .map(|i| {
             let is_ball = rng.unit() < 0.6;
-            let side = rng.sign();
-            let x = x0 + len * (0.5 + 0.4 * i as f64);
+            let speed = rng.range(2.0, 5.0);
             Throw {
                 object: if is_ball { ThrownObject::Ball } else { ThrownObject::Box },
                 size_m: if is_ball { rng.range(0.2, 0.24) } else { rng.range(0.25, 0.3) },
-                from: [x, side * rng.range(1.2, c.width_m / 2.0 - 0.2), rng.range(0.8, 2.4)],
-                speed_m_s: rng.range(2.0, 5.0),
-                trigger_distance_m: rng.range(2.2, 3.2),
+                from: [
+                    x0 + len * (0.55 + 0.35 * i as f64),
+                    rng.sign() * rng.range(0.3, 1.3),
+                    rng.range(0.9, 2.0),
+                ],
+                speed_m_s: speed,
+                // Flight times of 0.6-0.8 s, as a person throwing at a passing drone.
+                trigger_distance_m: (speed * rng.range(0.6, 0.8)).max(1.3),
                 texture: if is_ball { Texture::Leather } else { Texture::Cardboard },
             }
         })
@@ -403,8 +422,8 @@ mod tests {
             kinds.sort();
             assert_eq!(kinds, vec!["dynamic", "gap", "static"]);
             for m in &s.motifs {
-                if let Motif::GapWall { hole, .. } = m {
-                    let w = min_caliper_width(hole);
+                if let Motif::GapWall { .. } = m {
+                    let w = min_caliper_width(&m.hole().expect("gap wall"));
                     assert!((0.49..=0.86).contains(&w), "seed {seed}: narrowest {w}");
                 }
             }

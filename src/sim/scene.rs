@@ -152,15 +152,12 @@ impl Scene {
                     }
                 }
                 Motif::GapWall {
-                    x_m,
-                    thickness_m,
-                    texture,
-                    hole,
+                    x_m, thickness_m, texture, ..
                 } => objects.push(Object {
                     shape: Shape::Wall {
                         x: *x_m,
                         half_thickness: thickness_m / 2.0,
-                        hole: hole.clone(),
+                        hole: m.hole().expect("gap wall"),
                     },
                     texture: *texture,
                     category: Category::Gap,
@@ -214,7 +211,7 @@ impl Scene {
         let g = Vector3::new(0.0, 0.0, GRAVITY_M_S2);
         for th in &mut self.throws {
             let from = Point3::new(th.spec.from[0], th.spec.from[1], -th.spec.from[2]);
-            if th.launched.is_none() && (from.x - vehicle_p.x) <= th.spec.trigger_distance_m {
+            if th.launched.is_none() && (from - vehicle_p).norm() <= th.spec.trigger_distance_m && vehicle_p.x < from.x {
                 let mut target = *vehicle_p;
                 let mut flight = (target - from).norm() / th.spec.speed_m_s;
                 for _ in 0..3 {
@@ -472,13 +469,13 @@ impl Texture {
                 let q = Vector3::new(local.x * 2.5, local.y * 2.5, local.z * 0.6);
                 0.6 * fractal(q, 2.0, 3, seed) + 0.4 * fractal(local, 3.0, 3, seed ^ 5)
             }
-            Texture::Rock => fractal(local, 1.5, 4, seed),
+            Texture::Rock => fractal(local, 2.0, 5, seed),
             Texture::Moss => 0.5 * fractal(local, 2.0, 4, seed) + 0.5 * fractal(local, 5.0, 2, seed ^ 9),
-            Texture::Grass => fractal(local, 1.2, 4, seed),
+            Texture::Grass => fractal(local, 2.0, 5, seed),
             Texture::Net => {
                 let g = |a: f64| ((a * 4.0).rem_euclid(1.0) - 0.5).abs() < 0.12;
                 let line = g(local.x) || g(local.y) || g(local.z);
-                0.55 * fractal(local, 0.7, 3, seed) + if line { 0.35 } else { 0.0 }
+                0.55 * fractal(local, 1.5, 4, seed) + if line { 0.35 } else { 0.0 }
             }
             Texture::Leather => {
                 let n = fractal(local, 12.0, 2, seed);
