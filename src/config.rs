@@ -103,6 +103,10 @@ pub struct FreeSpaceConfig {
     pub min_lateral_speed_m_s: f64,
     /// Remove the rotational flow the gyro predicts before thresholding.
     pub derotate: bool,
+    /// Free also below this fraction of the flow at `relative_percentile` (0-1) of the image:
+    /// what lies well behind the nearest structure counts as free.
+    pub relative_fraction: f64,
+    pub relative_percentile: f64,
     /// The target is the pixel nearest the image centre that is at least this fraction as deep
     /// inside the region as its deepest point (1 = always the deepest point).
     pub centre_depth_fraction: f64,
@@ -316,6 +320,8 @@ impl Config {
         range("free_space.min_area_fraction", fs.min_area_fraction, 0.0, 1.0)?;
         pos("free_space.min_lateral_speed_m_s", fs.min_lateral_speed_m_s)?;
         range("free_space.centre_depth_fraction", fs.centre_depth_fraction, 0.05, 1.0)?;
+        range("free_space.relative_fraction", fs.relative_fraction, 0.0, 1.0)?;
+        range("free_space.relative_percentile", fs.relative_percentile, 0.0, 1.0)?;
         let d = &self.detector;
         pos("detector.min_flow_rad_s", d.min_flow_rad_s)?;
         pos("detector.min_sigma_px", d.min_sigma_px)?;

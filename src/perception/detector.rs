@@ -11,7 +11,6 @@
 use super::EgoMotion;
 use crate::config::DetectorConfig;
 use crate::flow::FlowField;
-use crate::geometry::rotational_flow;
 use crate::geometry::Intrinsics;
 use nalgebra::Vector2;
 
@@ -43,9 +42,14 @@ pub struct Candidate {
 pub fn independent_flow(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, i: usize) -> [f64; 2] {
     let w = flow.width;
     let n = k.normalise((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-    let rf = rotational_flow(n.x, n.y, &ego.omega_cam_rad_s);
-    let u = flow.u[i] as f64 - rf.x * k.fx * flow.dt_s;
-    let v = flow.v[i] as f64 - rf.y * k.fy * flow.dt_s;
+    let [u, v] = ego.derotate(
+        k,
+        (i % w) as f64 + 0.5,
+        (i / w) as f64 + 0.5,
+        flow.u[i] as f64,
+        flow.v[i] as f64,
+        flow.dt_s,
+    );
     let vc = &ego.velocity_cam_m_s;
     let (ex, ey) = (n.x * vc.z - vc.x, n.y * vc.z - vc.y);
     let el = ex.hypot(ey);

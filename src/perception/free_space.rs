@@ -12,8 +12,8 @@
 use super::EgoMotion;
 use crate::config::FreeSpaceConfig;
 use crate::flow::FlowField;
-use crate::geometry::{rotational_flow, Intrinsics};
-use nalgebra::{Vector2, Vector3};
+use crate::geometry::Intrinsics;
+use nalgebra::Vector2;
 use opencv::core::{Mat, Point, Vector, CV_8U};
 use opencv::imgproc;
 use opencv::prelude::*;
@@ -48,33 +48,48 @@ pub fn threshold_px(k: &Intrinsics, lateral_speed_m_s: f64, dt_s: f64, cfg: &Fre
     k.fx * lateral_speed_m_s.max(cfg.min_lateral_speed_m_s) * dt_s / cfg.clear_distance_m
 }
 
-/// The free-space mask: 255 where free.
-pub fn free_mask(flow: &FlowField, k: &Intrinsics, thresh_px: f64, omega_cam: &Vector3<f64>, cfg: &FreeSpaceConfig) -> Vec<u8> {
+/// Flow magnitude per pixel with the gyro's rotational flow removed (when `derotate`).
+pub fn derotated_magnitude(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, derotate: bool) -> Vec<f64> {
     let w = flow.width;
     (0..flow.width * flow.height)
         .map(|i| {
-            let (mut u, mut v) = (flow.u[i] as f64, flow.v[i] as f64);
-            if cfg.derotate {
-                let n = k.normalise((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-                let rf = rotational_flow(n.x, n.y, omega_cam);
-                u -= rf.x * k.fx * flow.dt_s;
-                v -= rf.y * k.fy * flow.dt_s;
-            }
-            let free = u.hypot(v) < thresh_px && (flow.sigma(i) as f64) < cfg.max_sigma_px;
-            if free {
-                255
+            let (u, v) = (flow.u[i] as f64, flow.v[i] as f64);
+            if derotate {
+                let [u, v] = ego.derotate(k, (i % w) as f64 + 0.5, (i / w) as f64 + 0.5, u, v, flow.dt_s);
+                u.hypot(v)
             } else {
-                0
+                u.hypot(v)
             }
         })
         .collect()
 }
 
+/// The free-space mask: 255 where free. A pixel is free when its flow is below the larger of
+/// the metric threshold and `relative_fraction` of the flow at `relative_percentile`: the
+/// second keeps what lies well behind a near wall (seen through its gap) free.
+pub fn free_mask(flow: &FlowField, mag: &[f64], thresh_px: f64, cfg: &FreeSpaceConfig) -> (Vec<u8>, f64) {
+    let step = (mag.len() / 4000).max(1);
+    let mut sample: Vec<f64> = mag.iter().step_by(step).copied().collect();
+    let idx = ((sample.len() as f64 * cfg.relative_percentile) as usize).min(sample.len().saturating_sub(1));
+    let (_, p, _) = sample.select_nth_unstable_by(idx, |a, b| a.total_cmp(b));
+    let thresh = thresh_px.max(cfg.relative_fraction * *p);
+    let mask = (0..mag.len())
+        .map(|i| {
+            if mag[i] < thresh && (flow.sigma(i) as f64) < cfg.max_sigma_px {
+                255
+            } else {
+                0
+            }
+        })
+        .collect();
+    (mask, thresh)
+}
+
 /// Find the largest free region. `lateral_speed_m_s` is the camera's speed in its own x-y
 /// plane during the frame interval (from telemetry).
 pub fn find(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &FreeSpaceConfig) -> Result<Option<FreeSpace>, FreeSpaceError> {
-    let thresh = threshold_px(k, ego.lateral_speed_m_s(), flow.dt_s, cfg);
-    let mask = free_mask(flow, k, thresh, &ego.omega_cam_rad_s, cfg);
+    let mag = derotated_magnitude(flow, k, ego, cfg.derotate);
+    let (mask, thresh) = free_mask(flow, &mag, threshold_px(k, ego.lateral_speed_m_s(), flow.dt_s, cfg), cfg);
     let (w, h) = (flow.width as i32, flow.height as i32);
     let m = Mat::new_rows_cols_with_data(h, w, &mask)?;
     // Remove speckle: open with a 3x3 kernel.
@@ -176,6 +191,7 @@ pub fn find(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &FreeSpaceCo
 mod tests {
     use super::*;
     use crate::config::Config;
+    use nalgebra::Vector3;
 
     /// Synthetic flow: everything near (large flow) except a free disc at (cx, cy) and a smaller
     /// one elsewhere; one region of unreliable low flow that must not count.

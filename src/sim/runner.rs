@@ -260,9 +260,6 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
                 };
                 match est.estimate(&pair) {
                     Ok(flow) => {
-                        if tracing::enabled!(tracing::Level::DEBUG) {
-                            debug_dynamic(&scene, &frame, &flow, &intr);
-                        }
                         // Mean velocity over the interval the flow spans (telemetry), in the
                         // camera frame; rotation as a gyro integrates it.
                         let dtf = frame.t - prev.t;
@@ -271,6 +268,9 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
                                 * ((frame.pose.position_ned_m - prev.pose.position_ned_m) / dtf),
                             omega_cam_rad_s: camera_angular_velocity(&prev.pose, &frame.pose, dtf),
                         };
+                        if tracing::enabled!(tracing::Level::DEBUG) {
+                            debug_dynamic(&scene, prev, &flow, &intr, &ego);
+                        }
                         percept.threat = detector.update(&flow, &intr, &ego);
                         percept.free = free_space::find(&flow, &intr, &ego, &cfg.free_space).ok().flatten();
                         flow_out = Some(flow);
@@ -298,6 +298,7 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
                 let before = dodge.count;
                 dodge.on_threat(t, th, &state, supervisor.fence());
                 if dodge.count > before {
+                    tracing::debug!(t, flow_t = th.t, centre = ?th.centre, motion = ?th.image_velocity, dir = ?dodge.active(), "dodge");
                     events.push(Event::Dodge { t, position: pos });
                 }
             }
@@ -391,29 +392,32 @@ fn error_result(s: &Scenario, m: Method, message: String) -> RunResult {
     }
 }
 
-/// Debug log: how the moving objects look to perception (flow relative to the image median,
-/// in rad/s, and uncertainty), to tune the detector.
-fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics) {
-    let (mu, mv) = crate::perception::median_flow(flow);
-    let mut n = 0usize;
-    let (mut mag, mut sig, mut maxmag) = (0.0, 0.0, 0f64);
+/// Debug log: how moving and static objects look to the detector (flow the static scene cannot
+/// explain, rad/s, and uncertainty), to tune its thresholds.
+fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion) {
+    let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
     for (i, &o) in frame.object.iter().enumerate() {
-        if o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic {
-            n += 1;
-            let m = ((flow.u[i] - mu).hypot(flow.v[i] - mv) as f64) / k.fx / flow.dt_s;
-            mag += m;
-            maxmag = maxmag.max(m);
-            sig += flow.sigma(i) as f64;
+        if o == u16::MAX {
+            continue;
         }
+        let j = usize::from(scene.objects[o as usize].category == Category::Dynamic);
+        let r = crate::perception::detector::independent_flow(flow, k, ego, i);
+        let m = r[0].hypot(r[1]) / k.fx / flow.dt_s;
+        let s = &mut stats[j];
+        s.0 += 1;
+        s.1 += m;
+        if flow.sigma(i) > 0.8 {
+            s.2 = s.2.max(m);
+        }
+        s.3 += flow.sigma(i) as f64;
     }
-    if n > 0 {
-        tracing::debug!(
-            t = frame.t,
-            pixels = n,
-            mean_rad_s = mag / n as f64,
-            max_rad_s = maxmag,
-            mean_sigma_px = sig / n as f64,
-            "moving object in view"
-        );
-    }
+    let [st, dy] = stats;
+    tracing::debug!(
+        t = frame.t,
+        dyn_px = dy.0,
+        dyn_mean_rad_s = dy.1 / dy.0.max(1) as f64,
+        dyn_max_uncertain_rad_s = dy.2,
+        static_max_uncertain_rad_s = st.2,
+        "detector view"
+    );
 }
