@@ -175,13 +175,16 @@ impl DepthPlanner {
         let (_, d, free) = best.expect("candidates");
         let speed = self.cfg.cruise_speed_m_s * ((free - 0.2) / 1.0).clamp(0.15, 1.0);
         let mut v = d * speed;
-        // Potential-field repulsion from what is close.
+        // Potential-field repulsion from the nearest point, if it is close.
         let d0 = self.cfg.repulsion_distance_m;
-        for q in &pts {
+        if let Some(q) = pts
+            .iter()
+            .min_by(|a, b| (*a - o).norm_squared().total_cmp(&(*b - o).norm_squared()))
+        {
             let rel = o - q;
             let dist = rel.norm();
             if dist < d0 && dist > 1e-3 {
-                v += rel / dist * self.cfg.repulsion_gain_m2_s * (1.0 / dist - 1.0 / d0) / (dist * dist) * (STRIDE * STRIDE) as f64 / 9.0;
+                v += rel / dist * self.cfg.repulsion_gain_m2_s * (1.0 / dist - 1.0 / d0) / (dist * dist);
             }
         }
         let n = v.norm();

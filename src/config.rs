@@ -145,6 +145,12 @@ pub struct NavigatorConfig {
     pub align_gain_x: f64,
     pub align_gain_y: f64,
     pub align_reference_width_m: f64,
+    /// Take the distance to the free region's frame from its flow (lateral speed known) rather
+    /// than from its apparent size.
+    pub align_scale_from_flow: bool,
+    /// Largest angle between the alignment move and the optical axis (90 = sideways only, as
+    /// in the paper; less adds forward motion so the move stays in view).
+    pub align_max_bearing_deg: f64,
     pub align_duration_s: f64,
     pub align_max_speed_m_s: f64,
     /// Heading PID on the goal direction.
@@ -336,6 +342,7 @@ impl Config {
         pos("navigator.align_gain_x", n.align_gain_x)?;
         nonneg("navigator.align_gain_y", n.align_gain_y)?;
         pos("navigator.align_reference_width_m", n.align_reference_width_m)?;
+        range("navigator.align_max_bearing_deg", n.align_max_bearing_deg, 5.0, 90.0)?;
         pos("navigator.align_duration_s", n.align_duration_s)?;
         pos("navigator.align_max_speed_m_s", n.align_max_speed_m_s)?;
         pos("navigator.heading_kp_1_s", n.heading_kp_1_s)?;

@@ -58,13 +58,27 @@ impl DodgePlanner {
     /// Turn an image-plane direction into NED for the current attitude; if the manoeuvre would
     /// end too near the geofence, the nearest rotation of it (45, 90, ... degrees in the image
     /// plane) that does not. Reversing, toward the obstacle's side, comes last.
-    pub fn plan_ned(&self, dir_img: Vector2<f64>, state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
+    pub fn plan_ned(&self, dir_img: Vector2<f64>, motion: &Vector2<f64>, state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
         let rot = state.pose().rot_world_from_camera();
-        let candidates: Vec<Vector3<f64>> = [0.0f64, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0]
+        // Rotations of the preferred direction, the side that moves against the obstacle's
+        // motion (toward where it came from) before the side that moves with it.
+        let turn = |deg: f64| {
+            let (s, c) = deg.to_radians().sin_cos();
+            Vector2::new(c * dir_img.x - s * dir_img.y, s * dir_img.x + c * dir_img.y)
+        };
+        let against = if turn(45.0).dot(motion) <= turn(-45.0).dot(motion) {
+            1.0
+        } else {
+            -1.0
+        };
+        let candidates: Vec<Vector3<f64>> = [0.0f64, 45.0, 90.0, 135.0, -45.0, -90.0, -135.0, 180.0]
             .iter()
             .map(|deg| {
-                let (s, c) = deg.to_radians().sin_cos();
-                let d = Vector2::new(c * dir_img.x - s * dir_img.y, s * dir_img.x + c * dir_img.y);
+                let d = if *deg == 180.0 || *deg == 0.0 {
+                    turn(*deg)
+                } else {
+                    turn(deg * against)
+                };
                 (rot * Vector3::new(d.x, d.y, 0.0)).normalize()
             })
             .collect();
@@ -94,7 +108,12 @@ impl DodgePlanner {
                 return; // already pushing
             }
         }
-        let d = self.plan_ned(image_direction(&threat.centre, &threat.image_velocity), state, fence);
+        let d = self.plan_ned(
+            image_direction(&threat.centre, &threat.image_velocity),
+            &threat.image_velocity,
+            state,
+            fence,
+        );
         self.start_ned(now, d);
     }
 

@@ -165,10 +165,16 @@ impl Navigator {
                 }
                 Phase::Face { since } | Phase::Turn { since } => {
                     let err = wrap_pi(self.goal.heading_rad - state.yaw());
-                    if err.abs() < c.heading_tolerance_deg.to_radians() || now - since > TURN_TIMEOUT_S {
+                    // Facing the goal and at rest (the alignment's sideways speed gone, or the
+                    // forward move would carry it on).
+                    let settled = state.velocity_ned_m_s.norm() < c.settle_speed_m_s;
+                    if (err.abs() < c.heading_tolerance_deg.to_radians() && settled) || now - since > TURN_TIMEOUT_S {
                         self.phase = match self.phase {
                             Phase::Face { .. } => Phase::Settle { since: now },
-                            _ => Phase::Forward { since: now },
+                            _ => {
+                                tracing::debug!(t = now, y = state.position_ned_m.y, yaw_deg = state.yaw().to_degrees(), v = ?state.velocity_ned_m_s, "forward");
+                                Phase::Forward { since: now }
+                            }
                         };
                         continue;
                     }
@@ -182,31 +188,45 @@ impl Navigator {
                         continue;
                     }
                     let v = Vector3::new(c.forward_speed_m_s, 0.0, 0.0);
-                    return Setpoint::velocity(now, SetpointFrame::BodyNed, v, Yaw::Angle(self.goal.heading_rad));
+                    // Straight along the axis the alignment was measured in: no heading change.
+                    return Setpoint::velocity(now, SetpointFrame::BodyNed, v, Yaw::Rate(0.0));
                 }
             }
         }
     }
 
     /// Alignment toward the kept free-space centre (Eq. 4); none kept: no sideways move.
-    fn align_phase(&mut self, now: f64, _state: &VehicleState) -> Phase {
+    fn align_phase(&mut self, now: f64, state: &VehicleState) -> Phase {
         let c = &self.cfg;
         let kept = self.kept.take();
         let centre = kept.as_ref().map(|f| f.centre).unwrap_or(Vector2::zeros());
         tracing::debug!(
             t = now,
-            x = _state.position_ned_m.x,
-            y = _state.position_ned_m.y,
-            h = _state.altitude_m(),
+            x = state.position_ned_m.x,
+            y = state.position_ned_m.y,
+            h = state.altitude_m(),
             cx = centre.x,
             cy = centre.y,
             found = kept.is_some(),
+            depth = ?kept.as_ref().and_then(|f| f.boundary_depth_m),
             "align"
         );
-        // Apparent size of the free region (normalised units): its inscribed diameter.
+        // Distance to what frames the free region: from its flow when the exploratory move gave
+        // scale, else from its apparent size (a gap of the reference width seen that large).
         let size = kept.as_ref().map_or(1.0, |f| (2.0 * f.inner_radius_norm).max(1e-3));
-        let k = c.align_reference_width_m / (size * c.align_duration_s);
+        let distance = kept
+            .as_ref()
+            .and_then(|f| f.boundary_depth_m.filter(|_| c.align_scale_from_flow))
+            .unwrap_or(c.align_reference_width_m / size)
+            .clamp(0.2, 4.0);
+        let k = distance / c.align_duration_s;
         let mut v = Vector3::new(0.0, c.align_gain_x * k * centre.x, c.align_gain_y * k * centre.y);
+        // Keep the move inside the camera's view: a purely sideways move can run into what the
+        // forward camera cannot see; some forward motion keeps its direction within
+        // `align_max_bearing_deg` of the optical axis.
+        if c.align_max_bearing_deg < 90.0 {
+            v.x = v.y.hypot(v.z) / c.align_max_bearing_deg.to_radians().tan();
+        }
         let n = v.norm();
         if n > c.align_max_speed_m_s {
             v *= c.align_max_speed_m_s / n;
@@ -271,6 +291,7 @@ mod tests {
             area_fraction: 0.3,
             inner_radius_px: 10.0,
             inner_radius_norm: 0.35,
+            boundary_depth_m: None,
             contour: vec![],
             threshold_px: 1.0,
         }

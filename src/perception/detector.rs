@@ -72,7 +72,7 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
             inside && indep[i][0].hypot(indep[i][1]) > thresh_px && flow.sigma(i) > cfg.min_sigma_px as f32
         })
         .collect();
-    // Connected components (4-neighbour flood fill) on the hot mask.
+    // Connected components (8-neighbour flood fill) on the hot mask.
     let mut seen = vec![false; w * h];
     let mut best: Option<(usize, f64, f64, f64, f64, [usize; 4])> = None;
     let mut stack = Vec::new();
@@ -98,17 +98,14 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
                     stack.push(j);
                 }
             };
-            if c > 0 {
-                push(i - 1);
-            }
-            if c + 1 < w {
-                push(i + 1);
-            }
-            if r > 0 {
-                push(i - w);
-            }
-            if r + 1 < h {
-                push(i + w);
+            // 8-neighbours: the uncertain rim of a small moving object is a thin ring.
+            for dr in -1i64..=1 {
+                for dc in -1i64..=1 {
+                    let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                    if (dr, dc) != (0, 0) && rr >= 0 && cc >= 0 && rr < h as i64 && cc < w as i64 {
+                        push(rr as usize * w + cc as usize);
+                    }
+                }
             }
         }
         if best.as_ref().is_none_or(|b| n > b.0) {
@@ -153,7 +150,11 @@ impl DynamicDetector {
 
     /// Feed the flow of one frame pair; a threat once the candidate has persisted.
     pub fn update(&mut self, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion) -> Option<Threat> {
-        self.update_with(candidate(flow, k, ego, &self.cfg), flow.t)
+        let c = candidate(flow, k, ego, &self.cfg);
+        if let Some(c) = &c {
+            tracing::debug!(t = flow.t, area = c.area_fraction, centre = ?c.centre, "candidate");
+        }
+        self.update_with(c, flow.t)
     }
 
     /// Same, from an already-computed candidate (for tests and replay).

@@ -34,6 +34,9 @@ pub struct FreeSpace {
     pub contour: Vec<[i32; 2]>,
     /// Flow threshold used, pixels over the frame interval.
     pub threshold_px: f64,
+    /// Depth of the obstacles framing the region, from their flow and the lateral speed; None
+    /// when the camera barely moved sideways.
+    pub boundary_depth_m: Option<f64>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -132,6 +135,29 @@ pub fn find(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &FreeSpaceCo
             }
         }
     }
+    // Depth of what frames the region, from the flow just outside it and the known lateral
+    // speed (the scale the exploratory move buys): the median over a 2-pixel ring.
+    let mut ring = Vec::new();
+    for r in 0..h {
+        for c in 0..w {
+            let i = (r * w + c) as usize;
+            if lab[i] == label || mask[i] != 0 {
+                continue;
+            }
+            let near = (-2i32..=2).any(|dr| {
+                (-2i32..=2).any(|dc| {
+                    let (rr, cc) = (r + dr, c + dc);
+                    rr >= 0 && cc >= 0 && rr < h && cc < w && lab[(rr * w + cc) as usize] == label
+                })
+            });
+            if near && mag[i] > 0.0 {
+                ring.push(mag[i] as f32);
+            }
+        }
+    }
+    let lateral = ego.lateral_speed_m_s();
+    let boundary_depth_m =
+        (!ring.is_empty() && lateral >= cfg.min_lateral_speed_m_s).then(|| k.fx * lateral * flow.dt_s / super::median(ring) as f64);
     let rm = Mat::new_rows_cols_with_data(ph, pw, &region)?;
     let mut dist = Mat::default();
     imgproc::distance_transform(&rm, &mut dist, imgproc::DIST_L2, 3, opencv::core::CV_32F)?;
@@ -184,6 +210,7 @@ pub fn find(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &FreeSpaceCo
         inner_radius_norm: bd as f64 / k.fx,
         contour,
         threshold_px: thresh,
+        boundary_depth_m,
     }))
 }
 

@@ -336,10 +336,13 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
         let (dist, cat) = scene.distance(&vehicle.position);
         min_clear = min_clear.min(dist - r);
         if dist < r {
-            let x = vehicle.position.x;
+            // A collision belongs to the motif of what was hit; the nets, floor and ceiling to
+            // the motif being flown through.
             let motif = match cat {
-                Category::Boundary => None,
-                _ => motif_at(scenario, x),
+                Category::Boundary => motif_at(scenario, vehicle.position.x).map(|m| format!("boundary ({m})")),
+                Category::Static => Some("static".into()),
+                Category::Gap => Some("gap".into()),
+                Category::Dynamic => Some("dynamic".into()),
             };
             outcome = Outcome::Collision {
                 with: cat,

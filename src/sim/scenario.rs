@@ -369,8 +369,8 @@ fn gen_gap(rng: &mut Rng, x0: f64, len: f64, c: &Corridor) -> Motif {
         })
         .collect();
     let scale = narrowest / min_caliper_width(&raw);
-    let cy = rng.range(-1.0, 1.0);
-    let ch = rng.range(0.9, 1.8);
+    let cy = rng.range(-0.7, 0.7);
+    let ch = rng.range(1.0, 1.7);
     let hole: Vec<[f64; 2]> = raw.iter().map(|p| [cy + p[0] * scale, (ch + p[1] * scale).max(0.2)]).collect();
     let _ = c;
     let round = |v: f64| (v * 1000.0).round() / 1000.0;
@@ -398,8 +398,8 @@ fn gen_dynamic(rng: &mut Rng, x0: f64, len: f64, _c: &Corridor) -> Motif {
                     rng.range(0.9, 2.0),
                 ],
                 speed_m_s: speed,
-                // Flight times of 0.6-0.8 s, as a person throwing at a passing drone.
-                trigger_distance_m: (speed * rng.range(0.6, 0.8)).max(1.3),
+                // Flight times of 0.8-1.0 s, as a person throwing at a passing drone.
+                trigger_distance_m: (speed * rng.range(0.8, 1.0)).max(1.3),
                 texture: if is_ball { Texture::Leather } else { Texture::Cardboard },
             }
         })

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Runs the benchmark suite and writes docs/BENCHMARKS.md (table, command, wall time) and
+# docs/bench.json (every run). Usage: scripts/bench.sh [SEEDS] (default 0..100).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seeds="${1:-0..100}"
+methods="depth-baseline,minnav-oracle,minnav-oracle-no-explore,minnav-dis,minnav-dis-no-explore"
+cargo build --release
+start=$(date +%s)
+./target/release/minnav bench --seeds "$seeds" --methods "$methods" --json docs/bench.json --markdown /tmp/minnav-bench-table.md
+end=$(date +%s)
+{
+    echo "# Benchmarks"
+    echo
+    echo "Closed-loop simulator, seeds $seeds (one static, one gap and one dynamic motif per scene, in"
+    echo "random order), perception rendered at $(grep -E '^render_width_px' config/default.toml | grep -oE '[0-9]+')x$(grep -E '^render_height_px' config/default.toml | grep -oE '[0-9]+') px. Produced by:"
+    echo
+    echo '```sh'
+    echo "scripts/bench.sh $seeds"
+    echo "# = minnav bench --seeds $seeds --methods $methods --json docs/bench.json"
+    echo '```'
+    echo
+    echo "Wall time: $((end - start)) s on $(nproc) cores ($(uname -m)). Every run is in \`docs/bench.json\`."
+    echo
+    cat /tmp/minnav-bench-table.md
+    echo
+    echo "Path length increase is the mean over the scenes that both the method and the depth baseline"
+    echo "completed. Compute ms/frame is this machine's wall time for flow + detector + free space (or"
+    echo "the depth planner); scores use modelled latency in virtual time and do not depend on it."
+} > docs/BENCHMARKS.md
+cat docs/BENCHMARKS.md
