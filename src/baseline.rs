@@ -6,7 +6,7 @@
 //! the previous frame moved by the known ego-motion; one on a collision course triggers the
 //! same dodge manoeuvre MinNav uses, aimed away from the closest approach.
 
-use crate::config::{BaselineConfig, DodgeConfig};
+use crate::config::BaselineConfig;
 use crate::control::dodge::DodgePlanner;
 use crate::control::setpoint::{Setpoint, SetpointFrame, Yaw};
 use crate::control::{Geofence, Goal, VehicleState};
@@ -18,7 +18,6 @@ const STRIDE: usize = 3;
 
 pub struct DepthPlanner {
     cfg: BaselineConfig,
-    _dodge_cfg: DodgeConfig,
     goal: Goal,
     velocity: Vector3<f64>,
     planned_at: f64,
@@ -27,10 +26,9 @@ pub struct DepthPlanner {
 }
 
 impl DepthPlanner {
-    pub fn new(cfg: BaselineConfig, dodge_cfg: DodgeConfig, goal: Goal) -> Self {
+    pub fn new(cfg: BaselineConfig, goal: Goal) -> Self {
         Self {
             cfg,
-            _dodge_cfg: dodge_cfg,
             goal,
             velocity: Vector3::zeros(),
             planned_at: f64::NEG_INFINITY,
@@ -58,7 +56,7 @@ impl DepthPlanner {
     }
 
     /// Centroid of points that were not there in the previous frame (moved into view).
-    fn moving_centroid(&self, frame: &Frame, pts: &[Point3<f64>]) -> Option<Point3<f64>> {
+    fn moving_centroid(&self, pts: &[Point3<f64>]) -> Option<Point3<f64>> {
         let prev = self.prev.as_ref()?;
         let k = &prev.intrinsics;
         let rot_inv = prev.pose.rot_world_from_camera().inverse();
@@ -84,7 +82,6 @@ impl DepthPlanner {
                 n += 1;
             }
         }
-        let _ = frame;
         (n >= 3).then(|| Point3::from(sum / n as f64))
     }
 
@@ -93,7 +90,7 @@ impl DepthPlanner {
         let pts = Self::points(frame);
         let o = state.position_ned_m;
         // Moving obstacles.
-        let moving = self.moving_centroid(frame, &pts);
+        let moving = self.moving_centroid(&pts);
         if let (Some(c), Some((t0, c0))) = (moving, self.prev_moving) {
             let dtm = frame.t - t0;
             if dtm > 1e-6 {

@@ -135,7 +135,11 @@ pub fn markdown(r: &BenchReport) -> String {
             100.0 * m.success_rate,
             m.successes,
             m.runs,
-            m.path_length_increase_pct.map_or("(reference)".to_string(), |p| format!("{p:.2}")),
+            match (m.name == Method::DepthBaseline.name(), m.path_length_increase_pct) {
+                (true, _) => "(reference)".to_string(),
+                (false, Some(p)) => format!("{p:.2}"),
+                (false, None) => "- (no common successes)".to_string(),
+            },
             fails,
             m.mean_compute_ms_per_frame,
             m.mean_time_s,

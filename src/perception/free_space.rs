@@ -162,14 +162,7 @@ pub fn find(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &FreeSpaceCo
     let mut dist = Mat::default();
     imgproc::distance_transform(&rm, &mut dist, imgproc::DIST_L2, 3, opencv::core::CV_32F)?;
     let d = dist.data_typed::<f32>()?;
-    let (mut bi, mut bd) = (0usize, -1f32);
-    for (i, &v) in d.iter().enumerate() {
-        if v > bd {
-            bd = v;
-            bi = i;
-        }
-    }
-    let _ = bi;
+    let bd = d.iter().copied().fold(0f32, f32::max);
     // Nearest sufficiently deep pixel to the image centre.
     let need = bd * cfg.centre_depth_fraction as f32;
     let (icx, icy) = (k.cx - 0.5 + 1.0, k.cy - 0.5 + 1.0);

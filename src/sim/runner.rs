@@ -132,7 +132,6 @@ pub struct RunResult {
 pub enum Event {
     Threat { t: f64, position: [f64; 3] },
     Dodge { t: f64, position: [f64; 3] },
-    FreeSpace { t: f64, position: [f64; 3] },
 }
 
 /// Optional per-frame hook (for writing frames with overlays).
@@ -204,7 +203,7 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
             }
             navigator = Some(Navigator::new(cfg.navigator.clone(), goal, explore, 0.0));
         }
-        Method::DepthBaseline => baseline = Some(DepthPlanner::new(cfg.baseline.clone(), cfg.dodge.clone(), goal)),
+        Method::DepthBaseline => baseline = Some(DepthPlanner::new(cfg.baseline.clone(), goal)),
     }
     let want_image = estimator.as_ref().is_some_and(|e| e.needs_images()) || hook.is_some();
     let dt = 1.0 / cfg.sim.physics_rate_hz;

@@ -349,7 +349,7 @@ pub fn min_caliper_width(poly: &[[f64; 2]]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-fn gen_gap(rng: &mut Rng, x0: f64, len: f64, c: &Corridor) -> Motif {
+fn gen_gap(rng: &mut Rng, x0: f64, len: f64, _c: &Corridor) -> Motif {
     let narrowest = rng.range(0.5, 0.85);
     // A star-shaped blob with random lobes (non-convex for some seeds), scaled so its narrowest
     // width is `narrowest`.
@@ -372,7 +372,7 @@ fn gen_gap(rng: &mut Rng, x0: f64, len: f64, c: &Corridor) -> Motif {
     let cy = rng.range(-0.7, 0.7);
     let ch = rng.range(1.0, 1.7);
     let hole: Vec<[f64; 2]> = raw.iter().map(|p| [cy + p[0] * scale, (ch + p[1] * scale).max(0.2)]).collect();
-    let _ = c;
+
     let round = |v: f64| (v * 1000.0).round() / 1000.0;
     Motif::GapWall {
         x_m: x0 + len * 0.6,
