@@ -3,32 +3,10 @@
 use minnav::config::Config;
 use minnav::flow::FlowKind;
 use minnav::sim::runner::{run, Method, Outcome};
-use minnav::sim::scenario::{Corridor, Motif, Scenario, StaticObstacle, Texture};
+use minnav::sim::scenario::Scenario;
 
 fn one_tree() -> Scenario {
-    Scenario {
-        name: "one-tree".into(),
-        corridor: Corridor {
-            length_m: 9.0,
-            width_m: 4.5,
-            height_m: 3.65,
-            goal_heading_deg: 30.0,
-            goal_distance_m: 7.0,
-            start_y_m: 0.0,
-            start_h_m: 1.3,
-            start_yaw_offset_deg: 10.0,
-            texture_seed: 3,
-        },
-        motifs: vec![Motif::StaticObstacles {
-            obstacles: vec![StaticObstacle::Tree {
-                x_m: 3.5,
-                y_m: 0.1,
-                radius_m: 0.25,
-                height_m: 3.65,
-                texture: Texture::Bark,
-            }],
-        }],
-    }
+    Scenario::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/one-tree.toml")).expect("scenarios/one-tree.toml")
 }
 
 #[test]
