@@ -270,12 +270,10 @@ mod tests {
         assert!(!fs.contour.is_empty());
     }
 
-    #[test]
-    fn target_is_the_optical_axis_when_the_region_surrounds_it() {
-        let cfg = Config::default_config();
-        let k = Intrinsics::from_hfov(160, 120, 80.0);
+    /// 160x120 flow of 9 px everywhere, reliable: everything is near.
+    fn near_everywhere() -> FlowField {
         let n = 160 * 120;
-        let mut f = FlowField {
+        FlowField {
             width: 160,
             height: 120,
             t: 0.0,
@@ -284,7 +282,14 @@ mod tests {
             v: vec![0.0; n],
             sigma_u: vec![0.1; n],
             sigma_v: vec![0.1; n],
-        };
+        }
+    }
+
+    #[test]
+    fn target_is_the_optical_axis_when_the_region_surrounds_it() {
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut f = near_everywhere();
         for r in 10..110 {
             for c in 20..150 {
                 f.u[r * 160 + c] = 0.1;
@@ -302,17 +307,7 @@ mod tests {
     fn no_free_space_when_everything_is_near() {
         let cfg = Config::default_config();
         let k = Intrinsics::from_hfov(160, 120, 80.0);
-        let n = 160 * 120;
-        let f = FlowField {
-            width: 160,
-            height: 120,
-            t: 0.0,
-            dt_s: 0.1,
-            u: vec![9.0; n],
-            v: vec![0.0; n],
-            sigma_u: vec![0.1; n],
-            sigma_v: vec![0.1; n],
-        };
+        let f = near_everywhere();
         assert!(find(
             &f,
             &k,
