@@ -86,8 +86,8 @@ impl DepthPlanner {
     }
 
     /// Plan from a new depth frame (delivered after the perception latency).
-    pub fn observe(&mut self, now: f64, frame: &Frame, state: &VehicleState, dodge: &mut DodgePlanner, fence: &Geofence) {
-        let pts = Self::points(frame);
+    pub fn observe(&mut self, now: f64, frame: Frame, state: &VehicleState, dodge: &mut DodgePlanner, fence: &Geofence) {
+        let pts = Self::points(&frame);
         let o = state.position_ned_m;
         // Moving obstacles.
         let moving = self.moving_centroid(&pts);
@@ -190,7 +190,7 @@ impl DepthPlanner {
         }
         self.velocity = v;
         self.planned_at = now;
-        self.prev = Some(frame.clone());
+        self.prev = Some(frame);
     }
 
     /// The current setpoint: the planned velocity, facing the goal; hover if the plan is old.

@@ -31,12 +31,6 @@ impl VehicleState {
     pub fn pose(&self) -> Pose {
         Pose::new(self.position_ned_m, self.attitude)
     }
-
-    /// Camera speed in its own x-y plane (what makes flow proportional to inverse depth).
-    pub fn camera_lateral_speed(&self) -> f64 {
-        let v = self.pose().rot_world_from_camera().inverse() * self.velocity_ned_m_s;
-        v.x.hypot(v.y)
-    }
 }
 
 /// The goal: fly `distance_m` from `start` along heading `heading_rad`.

@@ -95,11 +95,6 @@ impl Navigator {
         self.phase
     }
 
-    /// Exploration sign of the next move (for tests and displays).
-    pub fn next_explore_sign(&self) -> [f64; 2] {
-        self.sign
-    }
-
     /// A higher-priority task (dodge) took over: start a fresh iteration afterwards.
     pub fn interrupt(&mut self, now: f64) {
         if self.phase != Phase::Done {

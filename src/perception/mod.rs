@@ -5,7 +5,6 @@
 pub mod detector;
 pub mod free_space;
 
-use crate::flow::FlowField;
 use nalgebra::Vector3;
 
 /// The camera's motion over a flow interval, from telemetry (velocity) and the gyro.
@@ -46,12 +45,4 @@ pub(crate) fn median(mut xs: Vec<f32>) -> f32 {
     let mid = xs.len() / 2;
     xs.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
     xs[mid]
-}
-
-/// Median flow (u, v) over a sparse grid of pixels: the image-wide (mostly rotational) part.
-pub fn median_flow(f: &FlowField) -> (f32, f32) {
-    let step = (f.width * f.height / 2000).max(1);
-    let us: Vec<f32> = f.u.iter().step_by(step).copied().collect();
-    let vs: Vec<f32> = f.v.iter().step_by(step).copied().collect();
-    (median(us), median(vs))
 }

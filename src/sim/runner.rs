@@ -304,7 +304,7 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
             if let Some(f) = p.free {
                 new_free = Some(f);
             }
-            if let (Some(b), Some(df)) = (baseline.as_mut(), p.depth_frame.as_ref()) {
+            if let (Some(b), Some(df)) = (baseline.as_mut(), p.depth_frame) {
                 let before = dodge.count;
                 b.observe(t, df, &state, &mut dodge, supervisor.fence());
                 if dodge.count > before {
