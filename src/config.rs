@@ -27,6 +27,8 @@ pub struct Config {
     pub dodge: DodgeConfig,
     pub supervisor: SupervisorConfig,
     pub baseline: BaselineConfig,
+    pub link: LinkConfig,
+    pub fly: FlyConfig,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -211,6 +213,74 @@ pub struct BaselineConfig {
     pub dodge_time_to_contact_s: f64,
 }
 
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LinkConfig {
+    /// MAVLink connection: `/dev/ttyTHS1:921600` (serial device and baud), `udpin:HOST:PORT`,
+    /// `udpout:HOST:PORT`, `tcpout:HOST:PORT`.
+    pub connection: String,
+    /// Our MAVLink system and component ids (191 = MAV_COMP_ID_ONBOARD_COMPUTER).
+    pub system_id: u8,
+    pub component_id: u8,
+    /// Our heartbeat rate (an onboard controller sends 1 Hz).
+    pub heartbeat_rate_hz: f64,
+    /// No autopilot heartbeat for this long: the link is lost.
+    pub heartbeat_timeout_s: f64,
+    /// Rate requested (SET_MESSAGE_INTERVAL) for LOCAL_POSITION_NED, ATTITUDE, SYS_STATUS and
+    /// EKF_STATUS_REPORT.
+    pub stream_rate_hz: f64,
+    /// A requested stream silent for this long is requested again; telemetry older than this
+    /// is not used.
+    pub stream_timeout_s: f64,
+    /// COMMAND_LONG: wait this long for COMMAND_ACK, then resend, up to `command_retries` times.
+    pub command_timeout_s: f64,
+    pub command_retries: u32,
+    /// With --arm-and-takeoff: climb to this altitude, give up after the timeout.
+    pub takeoff_altitude_m: f64,
+    pub takeoff_timeout_s: f64,
+    /// Below this altitude (above the EKF origin) the vehicle is not airborne: no control.
+    pub airborne_min_altitude_m: f64,
+    /// After the pilot switched out of GUIDED, take control again when they switch back.
+    pub resume_after_pilot_override: bool,
+    /// Reopen a lost stream connection (TCP) this often.
+    pub reconnect_interval_s: f64,
+}
+
+/// What the vehicle does when it reaches the goal.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalAction {
+    Hover,
+    Land,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FlyConfig {
+    /// Camera: a V4L2 device index (`0`) or path (`/dev/video0`), a GStreamer pipeline ending in
+    /// `appsink`, or a video file.
+    pub camera_source: String,
+    /// Flow estimator on real images: "dis" (the network once it lands).
+    pub flow: crate::flow::FlowKind,
+    /// Control loop rate; setpoints are sent at least this often while in control (well inside
+    /// GUID_TIMEOUT).
+    pub control_rate_hz: f64,
+    /// No valid percept (camera stall or invalid flow) for this long: hover.
+    pub percept_timeout_s: f64,
+    /// Still none this long after hovering began: LAND.
+    pub land_after_s: f64,
+    /// Goal: this far along the heading the vehicle has when control starts.
+    pub goal_distance_m: f64,
+    pub goal_action: GoalAction,
+    /// On SIGINT / SIGTERM: hover this long, then release.
+    pub shutdown_hover_s: f64,
+    /// Geofence around the point where control started: horizontal distance and altitude band
+    /// (above the EKF origin).
+    pub geofence_radius_m: f64,
+    pub geofence_min_altitude_m: f64,
+    pub geofence_max_altitude_m: f64,
+}
+
 impl Config {
     pub fn from_toml_str(text: &str, path: &str) -> Result<Self, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
@@ -391,6 +461,67 @@ impl Config {
         pos("baseline.motion_tolerance_m", b.motion_tolerance_m)?;
         pos("baseline.dodge_miss_distance_m", b.dodge_miss_distance_m)?;
         pos("baseline.dodge_time_to_contact_s", b.dodge_time_to_contact_s)?;
+        let l = &self.link;
+        if let Err(e) = crate::link::Address::parse(&l.connection) {
+            return Err(ConfigError::Invalid {
+                key: "link.connection",
+                value: format!("{:?}", l.connection),
+                fix: e.to_string(),
+            });
+        }
+        range("link.heartbeat_rate_hz", l.heartbeat_rate_hz, 0.2, 10.0)?;
+        range("link.heartbeat_timeout_s", l.heartbeat_timeout_s, 1.0, 30.0)?;
+        range("link.stream_rate_hz", l.stream_rate_hz, 1.0, 100.0)?;
+        range("link.stream_timeout_s", l.stream_timeout_s, 0.1, 30.0)?;
+        range("link.command_timeout_s", l.command_timeout_s, 0.05, 10.0)?;
+        range("link.command_retries", l.command_retries as f64, 0.0, 10.0)?;
+        range("link.takeoff_altitude_m", l.takeoff_altitude_m, 0.3, 20.0)?;
+        pos("link.takeoff_timeout_s", l.takeoff_timeout_s)?;
+        nonneg("link.airborne_min_altitude_m", l.airborne_min_altitude_m)?;
+        if l.airborne_min_altitude_m >= l.takeoff_altitude_m {
+            return Err(ConfigError::Invalid {
+                key: "link.airborne_min_altitude_m",
+                value: l.airborne_min_altitude_m.to_string(),
+                fix: format!("must be below link.takeoff_altitude_m ({})", l.takeoff_altitude_m),
+            });
+        }
+        pos("link.reconnect_interval_s", l.reconnect_interval_s)?;
+        let fl = &self.fly;
+        if fl.camera_source.trim().is_empty() {
+            return Err(ConfigError::Invalid {
+                key: "fly.camera_source",
+                value: "\"\"".into(),
+                fix: "give a V4L2 device index (0) or path (/dev/video0), a GStreamer pipeline ending in appsink, or a video file".into(),
+            });
+        }
+        range("fly.control_rate_hz", fl.control_rate_hz, 2.0, 200.0)?;
+        if 1.0 / fl.control_rate_hz >= self.vehicle.guided_timeout_s / 3.0 {
+            return Err(ConfigError::Invalid {
+                key: "fly.control_rate_hz",
+                value: fl.control_rate_hz.to_string(),
+                fix: format!(
+                    "setpoints must repeat well inside GUID_TIMEOUT (vehicle.guided_timeout_s = {} s): use at least {} Hz",
+                    self.vehicle.guided_timeout_s,
+                    (3.0 / self.vehicle.guided_timeout_s).ceil()
+                ),
+            });
+        }
+        range("fly.percept_timeout_s", fl.percept_timeout_s, 0.05, 10.0)?;
+        nonneg("fly.land_after_s", fl.land_after_s)?;
+        pos("fly.goal_distance_m", fl.goal_distance_m)?;
+        nonneg("fly.shutdown_hover_s", fl.shutdown_hover_s)?;
+        pos("fly.geofence_radius_m", fl.geofence_radius_m)?;
+        nonneg("fly.geofence_min_altitude_m", fl.geofence_min_altitude_m)?;
+        if fl.geofence_max_altitude_m <= fl.geofence_min_altitude_m + 2.0 * self.supervisor.geofence_margin_m {
+            return Err(ConfigError::Invalid {
+                key: "fly.geofence_max_altitude_m",
+                value: fl.geofence_max_altitude_m.to_string(),
+                fix: format!(
+                    "must exceed fly.geofence_min_altitude_m ({}) by more than twice supervisor.geofence_margin_m ({})",
+                    fl.geofence_min_altitude_m, self.supervisor.geofence_margin_m
+                ),
+            });
+        }
         Ok(())
     }
 }

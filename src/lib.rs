@@ -19,5 +19,6 @@ pub mod config;
 pub mod control;
 pub mod flow;
 pub mod geometry;
+pub mod link;
 pub mod perception;
 pub mod sim;

@@ -1,0 +1,197 @@
+//! The I/O edge of the link: a MAVLink 2 connection (serial, UDP, TCP) with a reader thread
+//! that timestamps every message on the companion clock, and [`MavlinkLink`], which feeds a
+//! [`Session`] and writes what it says. Lost TCP connections are reopened.
+
+use super::codec::MavMessage;
+use super::session::Session;
+use super::{Address, LinkError, LinkStatus, VehicleLink};
+use crate::config::LinkConfig;
+use crate::control::setpoint::Setpoint;
+use crate::control::VehicleState;
+use ::mavlink::error::MessageReadError;
+use ::mavlink::{MavConnection, MavHeader, MavlinkVersion};
+use std::io::ErrorKind;
+use std::sync::mpsc;
+use std::sync::Arc;
+use std::time::Instant;
+
+type Conn = Arc<dyn MavConnection<MavMessage> + Send + Sync>;
+
+/// What the reader thread reports.
+enum Incoming {
+    Message {
+        t: f64,
+        sysid: u8,
+        compid: u8,
+        msg: Box<MavMessage>,
+    },
+    /// The transport failed (peer closed, device gone): reopen if the transport allows.
+    Closed(String),
+}
+
+/// Open a MAVLink 2 connection.
+pub fn open(addr: &Address) -> Result<Conn, LinkError> {
+    let s = addr.to_mavlink();
+    let mut c = ::mavlink::connect::<MavMessage>(&s).map_err(|source| LinkError::Open {
+        address: s.clone(),
+        source,
+    })?;
+    c.set_protocol_version(MavlinkVersion::V2);
+    // Accept MAVLink 1 from older radios too; we always send 2.
+    c.set_allow_recv_any_version(true);
+    Ok(Arc::new(c))
+}
+
+/// Read messages until the transport fails, stamping each with seconds since `epoch`.
+fn spawn_reader(conn: Conn, epoch: Instant, tx: mpsc::Sender<Incoming>) {
+    std::thread::Builder::new()
+        .name("mavlink-rx".into())
+        .spawn(move || loop {
+            match conn.recv() {
+                Ok((h, msg)) => {
+                    // System ids above 255 are not standard MAVLink: not from an autopilot.
+                    let Ok(sysid) = u8::try_from(h.system_id) else { continue };
+                    let m = Incoming::Message {
+                        t: epoch.elapsed().as_secs_f64(),
+                        sysid,
+                        compid: h.component_id,
+                        msg: Box::new(msg),
+                    };
+                    if tx.send(m).is_err() {
+                        return;
+                    }
+                }
+                Err(MessageReadError::Io(e))
+                    if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => {}
+                Err(MessageReadError::Io(e)) => {
+                    let _ = tx.send(Incoming::Closed(e.to_string()));
+                    return;
+                }
+                // A corrupt or unknown frame: skip it (the reader resynchronises on the next
+                // start byte).
+                Err(_) => {}
+            }
+        })
+        .expect("spawning the MAVLink reader thread");
+}
+
+/// ArduCopter Guided over a real MAVLink connection.
+pub struct MavlinkLink {
+    addr: Address,
+    cfg: LinkConfig,
+    conn: Option<Conn>,
+    rx: mpsc::Receiver<Incoming>,
+    tx: mpsc::Sender<Incoming>,
+    epoch: Instant,
+    session: Session,
+    last_reopen: f64,
+    header: MavHeader,
+    now: f64,
+}
+
+impl MavlinkLink {
+    /// Open `cfg.connection`. `epoch` is the companion clock's zero: every `now` passed in must
+    /// be seconds since it.
+    pub fn open(cfg: &LinkConfig, arm_and_takeoff: bool, epoch: Instant) -> Result<Self, LinkError> {
+        let addr = Address::parse(&cfg.connection)?;
+        let conn = open(&addr)?;
+        let (tx, rx) = mpsc::channel();
+        spawn_reader(conn.clone(), epoch, tx.clone());
+        let now = epoch.elapsed().as_secs_f64();
+        Ok(Self {
+            addr,
+            cfg: cfg.clone(),
+            conn: Some(conn),
+            rx,
+            tx,
+            epoch,
+            session: Session::new(cfg.clone(), arm_and_takeoff, now),
+            last_reopen: now,
+            header: MavHeader {
+                system_id: cfg.system_id as u32,
+                component_id: cfg.component_id,
+                sequence: 0,
+            },
+            now,
+        })
+    }
+
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    fn write(&mut self, msgs: Vec<MavMessage>) -> Result<(), LinkError> {
+        let Some(c) = &self.conn else { return Ok(()) };
+        for m in msgs {
+            if let Err(e) = c.send(&self.header, &m) {
+                // A write to a vanished peer: drop the connection; poll reopens it.
+                tracing::warn!("MAVLink write failed: {e}");
+                if self.addr.reopen_on_loss() {
+                    self.conn = None;
+                    return Ok(());
+                }
+                return Err(LinkError::Write(e.to_string()));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl VehicleLink for MavlinkLink {
+    fn poll(&mut self, now: f64) -> Result<(), LinkError> {
+        self.now = now;
+        while let Ok(inc) = self.rx.try_recv() {
+            match inc {
+                Incoming::Message { t, sysid, compid, msg } => self.session.handle(t, sysid, compid, &msg),
+                Incoming::Closed(why) => {
+                    tracing::warn!("MAVLink connection closed: {why}");
+                    self.conn = None;
+                }
+            }
+        }
+        if self.conn.is_none() && now - self.last_reopen >= self.cfg.reconnect_interval_s {
+            self.last_reopen = now;
+            match open(&self.addr) {
+                Ok(c) => {
+                    tracing::info!("MAVLink connection reopened");
+                    spawn_reader(c.clone(), self.epoch, self.tx.clone());
+                    self.conn = Some(c);
+                }
+                Err(e) => tracing::debug!("reconnect: {e}"),
+            }
+        }
+        let out = self.session.poll(now);
+        self.write(out)
+    }
+
+    fn status(&self) -> LinkStatus {
+        self.session.status(self.now)
+    }
+
+    fn vehicle_state(&self) -> Option<VehicleState> {
+        self.session.vehicle_state(self.now)
+    }
+
+    fn send_setpoint(&mut self, now: f64, sp: &Setpoint) -> Result<bool, LinkError> {
+        self.now = now;
+        match self.session.setpoint(now, sp) {
+            Some(m) => {
+                self.write(vec![m])?;
+                Ok(true)
+            }
+            None => Ok(false),
+        }
+    }
+
+    fn land(&mut self, now: f64) -> Result<(), LinkError> {
+        self.session.land(now, "LAND commanded");
+        let out = self.session.poll(now);
+        self.write(out)
+    }
+
+    fn release(&mut self, now: f64, why: &str) -> Result<(), LinkError> {
+        self.session.release(now, why);
+        let out = self.session.poll(now);
+        self.write(out)
+    }
+}
