@@ -4,6 +4,7 @@
 
 pub mod dodge;
 pub mod navigator;
+pub mod pilot;
 pub mod setpoint;
 pub mod supervisor;
 
@@ -11,7 +12,7 @@ use crate::geometry::Pose;
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 /// What the autopilot (or the simulator) reports, valid at `t`.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct VehicleState {
     pub t: f64,
     pub position_ned_m: Point3<f64>,
@@ -34,7 +35,7 @@ impl VehicleState {
 }
 
 /// The goal: fly `distance_m` from `start` along heading `heading_rad`.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Goal {
     pub start: Point3<f64>,
     pub heading_rad: f64,
@@ -53,7 +54,7 @@ impl Goal {
 }
 
 /// Axis-aligned box in local NED that setpoints must keep the vehicle inside.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Geofence {
     pub min: Point3<f64>,
     pub max: Point3<f64>,

@@ -16,7 +16,7 @@ use crate::geometry::wrap_pi;
 use crate::perception::free_space::FreeSpace;
 use nalgebra::{Vector2, Vector3};
 
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Phase {
     /// Start-up: turn to face the goal direction before the first exploration.
     Face {

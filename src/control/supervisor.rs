@@ -8,7 +8,7 @@ use crate::config::SupervisorConfig;
 use crate::geometry::heading_to_ned;
 use nalgebra::Vector3;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Source {
     Navigator,
     Dodge,
@@ -16,7 +16,7 @@ pub enum Source {
     Fallback,
 }
 
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Rejection {
     NotFinite,
     Stale { age_s: f64 },
@@ -25,7 +25,7 @@ pub enum Rejection {
     NoCommand,
 }
 
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Decision {
     pub setpoint: Setpoint,
     pub source: Source,

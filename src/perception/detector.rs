@@ -15,7 +15,7 @@ use crate::geometry::Intrinsics;
 use nalgebra::Vector2;
 
 /// A moving obstacle, in the image.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Threat {
     pub t: f64,
     /// Blob centroid, normalised image coordinates.

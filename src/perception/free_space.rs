@@ -18,7 +18,7 @@ use opencv::core::{Mat, Point, Vector, CV_8U};
 use opencv::imgproc;
 use opencv::prelude::*;
 
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FreeSpace {
     /// Time of the flow it was found in.
     pub t: f64,

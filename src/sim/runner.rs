@@ -6,16 +6,13 @@ use super::render::{true_flow, Frame, Renderer};
 use super::scenario::{Motif, Scenario};
 use super::scene::{Category, Scene};
 use super::vehicle::Vehicle;
-use crate::baseline::DepthPlanner;
 use crate::config::Config;
-use crate::control::dodge::DodgePlanner;
-use crate::control::navigator::Navigator;
-use crate::control::supervisor::Supervisor;
+use crate::control::pilot::{Percept, Pilot};
 use crate::control::{Geofence, Goal, VehicleState};
 use crate::flow::{FlowEstimator, FlowField, FlowKind, FramePair, Gray};
 use crate::geometry::{camera_angular_velocity, Intrinsics};
-use crate::perception::detector::{DynamicDetector, Threat};
-use crate::perception::free_space::{self, FreeSpace};
+use crate::perception::detector::Threat;
+use crate::perception::free_space::FreeSpace;
 use crate::perception::EgoMotion;
 use nalgebra::Point3;
 use std::collections::VecDeque;
@@ -138,10 +135,9 @@ pub enum Event {
 pub type FrameHook<'a> = dyn FnMut(&Frame, Option<&FlowField>, Option<&FreeSpace>, Option<&Threat>) + 'a;
 
 /// A percept computed from a frame, delivered after the modelled latency.
-struct Percept {
+struct Pending {
     ready_at: f64,
-    free: Option<FreeSpace>,
-    threat: Option<Threat>,
+    percept: Percept,
     depth_frame: Option<Frame>,
 }
 
@@ -187,29 +183,24 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
         min: Point3::new(-1.0, -c.width_m / 2.0 + r, -c.height_m + r),
         max: Point3::new(c.length_m - r, c.width_m / 2.0 - r, -r),
     };
-    let supervisor = Supervisor::new(cfg.supervisor.clone(), fence);
-    let mut dodge = DodgePlanner::new(cfg.dodge.clone());
     let intr = Intrinsics::from_hfov(cfg.sim.render_width_px, cfg.sim.render_height_px, cfg.camera.hfov_deg);
     let renderer = Renderer::new(intr);
     let mut estimator: Option<Box<dyn FlowEstimator>> = None;
-    let mut navigator = None;
-    let mut baseline = None;
-    let mut detector = DynamicDetector::new(cfg.detector.clone());
-    match method {
+    let mut pilot = match method {
         Method::MinNav { flow, explore } => {
             match crate::flow::build(flow, &cfg.flow) {
                 Ok(e) => estimator = Some(e),
                 Err(e) => return error_result(scenario, method, e.to_string()),
             }
-            navigator = Some(Navigator::new(cfg.navigator.clone(), goal, explore, 0.0));
+            Pilot::minnav(cfg, goal, fence, explore, 0.0)
         }
-        Method::DepthBaseline => baseline = Some(DepthPlanner::new(cfg.baseline.clone(), goal)),
-    }
+        Method::DepthBaseline => Pilot::depth_baseline(cfg, goal, fence),
+    };
     let want_image = estimator.as_ref().is_some_and(|e| e.needs_images()) || hook.is_some();
     let dt = 1.0 / cfg.sim.physics_rate_hz;
     let frame_every = (cfg.sim.physics_rate_hz / cfg.camera.rate_hz).round().max(1.0) as u64;
     let mut prev_frame: Option<Frame> = None;
-    let mut pending: VecDeque<Percept> = VecDeque::new();
+    let mut pending: VecDeque<Pending> = VecDeque::new();
     let mut path = 0.0;
     let mut min_clear = f64::INFINITY;
     let mut traj = vec![vehicle.position];
@@ -233,10 +224,9 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
             let frame = renderer.render(&scene, &vehicle.pose(), t, want_image, true);
             frames += 1;
             let t0 = Instant::now();
-            let mut percept = Percept {
+            let mut percept = Pending {
                 ready_at: t + cfg.sim.perception_latency_s,
-                free: None,
-                threat: None,
+                percept: Default::default(),
                 depth_frame: None,
             };
             let mut flow_out = None;
@@ -270,61 +260,44 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
                         if tracing::enabled!(tracing::Level::DEBUG) {
                             debug_dynamic(&scene, prev, &flow, &intr, &ego);
                         }
-                        percept.threat = detector.update(&flow, &intr, &ego);
-                        percept.free = free_space::find(&flow, &intr, &ego, &cfg.free_space).ok().flatten();
+                        percept.percept = pilot.perceive(&flow, &intr, &ego);
                         flow_out = Some(flow);
                     }
-                    Err(_) => detector.reset(), // invalid flow is never a percept
+                    Err(_) => pilot.flow_failed(),
                 }
             }
-            if baseline.is_some() {
+            if method == Method::DepthBaseline {
                 percept.depth_frame = Some(frame.clone());
             }
             compute_s += t0.elapsed().as_secs_f64();
             if let Some(h) = hook.as_mut() {
-                h(&frame, flow_out.as_ref(), percept.free.as_ref(), percept.threat.as_ref());
+                h(
+                    &frame,
+                    flow_out.as_ref(),
+                    percept.percept.free.as_ref(),
+                    percept.percept.threat.as_ref(),
+                );
             }
             pending.push_back(percept);
             prev_frame = Some(frame);
         }
         // Percepts whose latency has elapsed.
-        let mut new_free = None;
         while pending.front().is_some_and(|p| p.ready_at <= t + 1e-9) {
             let p = pending.pop_front().expect("front");
             let pos = [vehicle.position.x, vehicle.position.y, vehicle.position.z];
-            if let Some(th) = &p.threat {
+            if p.percept.threat.is_some() {
                 events.push(Event::Threat { t, position: pos });
-                let before = dodge.count;
-                dodge.on_threat(t, th, &state, supervisor.fence());
-                if dodge.count > before {
-                    tracing::debug!(t, flow_t = th.t, centre = ?th.centre, motion = ?th.image_velocity, dir = ?dodge.active(), "dodge");
-                    events.push(Event::Dodge { t, position: pos });
-                }
             }
-            if let Some(f) = p.free {
-                new_free = Some(f);
+            let mut dodged = pilot.on_percept(t, &p.percept, &state);
+            if let Some(df) = p.depth_frame {
+                dodged |= pilot.observe_depth(t, df, &state);
             }
-            if let (Some(b), Some(df)) = (baseline.as_mut(), p.depth_frame) {
-                let before = dodge.count;
-                b.observe(t, df, &state, &mut dodge, supervisor.fence());
-                if dodge.count > before {
-                    events.push(Event::Dodge { t, position: pos });
-                }
+            if dodged {
+                events.push(Event::Dodge { t, position: pos });
             }
         }
         // Control.
-        let dodge_sp = dodge.command(t);
-        let nav_sp = if let Some(nav) = navigator.as_mut() {
-            if dodge_sp.is_some() {
-                nav.interrupt(t);
-                None
-            } else {
-                Some(nav.step(t, &state, new_free.as_ref()))
-            }
-        } else {
-            baseline.as_mut().map(|b| b.command(t, &state))
-        };
-        let decision = supervisor.arbitrate(t, &state, nav_sp, dodge_sp);
+        let decision = pilot.step(t, &state);
         vehicle.set_setpoint(decision.setpoint, t);
         let before = vehicle.position;
         vehicle.step(t, dt);
@@ -368,8 +341,8 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
         min_clearance_m: min_clear,
         frames,
         compute_ms_per_frame: 1e3 * compute_s / frames.max(1) as f64,
-        dodges: dodge.count,
-        iterations: navigator.as_ref().map_or(0, |n| n.iterations),
+        dodges: pilot.dodges(),
+        iterations: pilot.iterations(),
         trajectory: traj,
         throw_paths: scene.throws.iter().map(|t| t.path.clone()).collect(),
         events,
