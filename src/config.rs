@@ -161,6 +161,13 @@ pub struct NavigatorConfig {
     /// Forward move toward the goal (paper: tau seconds at this speed).
     pub forward_speed_m_s: f64,
     pub forward_duration_s: f64,
+    /// Forward moves sized from the depth of what frames the free region (from the exploratory
+    /// move's flow): nearer than `forward_pass_depth_m`, fly through it and
+    /// `forward_pass_beyond_m` past; nearer than `forward_standoff_m` plus one normal step, stop
+    /// `forward_standoff_m` short of it to look again from close by. Otherwise one normal step.
+    pub forward_pass_depth_m: f64,
+    pub forward_pass_beyond_m: f64,
+    pub forward_standoff_m: f64,
     /// Before exploring, wait until the vehicle slows below this.
     pub settle_speed_m_s: f64,
     pub settle_timeout_s: f64,
@@ -351,6 +358,9 @@ impl Config {
         pos("navigator.heading_tolerance_deg", n.heading_tolerance_deg)?;
         pos("navigator.forward_speed_m_s", n.forward_speed_m_s)?;
         pos("navigator.forward_duration_s", n.forward_duration_s)?;
+        nonneg("navigator.forward_pass_depth_m", n.forward_pass_depth_m)?;
+        nonneg("navigator.forward_pass_beyond_m", n.forward_pass_beyond_m)?;
+        nonneg("navigator.forward_standoff_m", n.forward_standoff_m)?;
         pos("navigator.settle_speed_m_s", n.settle_speed_m_s)?;
         pos("navigator.settle_timeout_s", n.settle_timeout_s)?;
         pos("navigator.min_altitude_m", n.min_altitude_m)?;

@@ -37,6 +37,7 @@ pub enum Phase {
     },
     Forward {
         since: f64,
+        duration_s: f64,
     },
     Done,
 }
@@ -65,6 +66,8 @@ pub struct Navigator {
     sign: [f64; 2],
     /// Free space kept for the next alignment.
     kept: Option<FreeSpace>,
+    /// Depth of what framed the free region the last alignment aimed at.
+    frame_depth_m: Option<f64>,
     integral: f64,
     last_err: Option<(f64, f64)>,
     /// Completed iterations (explore/align/forward cycles).
@@ -85,6 +88,7 @@ impl Navigator {
             phase: Phase::Settle { since: now },
             sign: [1.0, 1.0],
             kept: None,
+            frame_depth_m: None,
             integral: 0.0,
             last_err: None,
             iterations: 0,
@@ -108,7 +112,7 @@ impl Navigator {
     fn wants_percept(&self, t: f64) -> bool {
         match self.phase {
             Phase::Explore { since } if self.explore => t >= since + 0.5 * self.cfg.explore_duration_s,
-            Phase::Forward { since } if !self.explore => t >= since + 0.5 * self.cfg.forward_duration_s,
+            Phase::Forward { since, duration_s } if !self.explore => t >= since + 0.5 * duration_s,
             _ => false,
         }
     }
@@ -167,8 +171,9 @@ impl Navigator {
                         self.phase = match self.phase {
                             Phase::Face { .. } => Phase::Settle { since: now },
                             _ => {
-                                tracing::debug!(t = now, y = state.position_ned_m.y, yaw_deg = state.yaw().to_degrees(), v = ?state.velocity_ned_m_s, "forward");
-                                Phase::Forward { since: now }
+                                let duration_s = self.forward_distance_m() / c.forward_speed_m_s;
+                                tracing::debug!(t = now, y = state.position_ned_m.y, h = state.altitude_m(), duration_s, yaw_deg = state.yaw().to_degrees(), v = ?state.velocity_ned_m_s, "forward");
+                                Phase::Forward { since: now, duration_s }
                             }
                         };
                         continue;
@@ -176,8 +181,8 @@ impl Navigator {
                     let rate = self.heading_pid(err, now);
                     return Setpoint::velocity(now, SetpointFrame::BodyNed, Vector3::zeros(), Yaw::Rate(rate));
                 }
-                Phase::Forward { since } => {
-                    if now - since >= c.forward_duration_s {
+                Phase::Forward { since, duration_s } => {
+                    if now - since >= duration_s {
                         self.iterations += 1;
                         self.phase = Phase::Settle { since: now };
                         continue;
@@ -208,6 +213,7 @@ impl Navigator {
         );
         // Distance to what frames the free region: from its flow when the exploratory move gave
         // scale, else from its apparent size (a gap of the reference width seen that large).
+        self.frame_depth_m = kept.as_ref().and_then(|f| f.boundary_depth_m);
         let size = kept.as_ref().map_or(1.0, |f| (2.0 * f.inner_radius_norm).max(1e-3));
         let distance = kept
             .as_ref()
@@ -229,6 +235,17 @@ impl Navigator {
         Phase::Align {
             since: now,
             velocity_body: [v.x, v.y, v.z],
+        }
+    }
+
+    /// How far the next forward move goes, from the depth of what framed the free region.
+    fn forward_distance_m(&self) -> f64 {
+        let c = &self.cfg;
+        let step = c.forward_speed_m_s * c.forward_duration_s;
+        match self.frame_depth_m {
+            Some(d) if d <= c.forward_pass_depth_m => d + c.forward_pass_beyond_m,
+            Some(d) if d < c.forward_standoff_m + step => (d - c.forward_standoff_m).max(0.25 * step),
+            _ => step,
         }
     }
 
@@ -335,6 +352,38 @@ mod tests {
             v.y > 0.0 && (v.y - expected.min(cfg.align_max_speed_m_s)).abs() < 1e-9,
             "aligns toward free space: {v:?}"
         );
+    }
+
+    #[test]
+    fn forward_moves_are_sized_from_the_depth_of_what_frames_the_free_region() {
+        let cfg = Config::default_config().navigator;
+        let step = cfg.forward_speed_m_s * cfg.forward_duration_s;
+        // (depth of the frame, expected forward distance)
+        let cases = [
+            (None, step),
+            (Some(4.0), step),
+            (Some(cfg.forward_standoff_m + 0.8 * step), 0.8 * step),
+            (Some(1.2), 1.2 + cfg.forward_pass_beyond_m),
+        ];
+        for (depth, expected) in cases {
+            let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+            let mut t = 0.0;
+            let mut forward = None;
+            while t < 6.0 && forward.is_none() {
+                let mut f = free_at(t, 0.0, 0.0);
+                f.boundary_depth_m = depth;
+                nav.step(t, &state(t, 0.0), Some(&f));
+                if let Phase::Forward { duration_s, .. } = nav.phase() {
+                    forward = Some(duration_s * cfg.forward_speed_m_s);
+                }
+                t += 0.02;
+            }
+            let got = forward.expect("reaches forward");
+            assert!(
+                (got - expected).abs() < 1e-9,
+                "depth {depth:?}: forward {got} m, expected {expected} m"
+            );
+        }
     }
 
     #[test]
