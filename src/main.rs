@@ -81,6 +81,25 @@ enum Cmd {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// A test double of ArduCopter in Guided mode (for CI without SITL): serves MAVLink on
+    /// --listen, moved by the simulator's vehicle model. Not an autopilot.
+    AutopilotDouble {
+        /// Where to listen: udpin:HOST:PORT or tcpin:HOST:PORT.
+        #[arg(long, default_value = "udpin:127.0.0.1:14550")]
+        listen: String,
+        /// Seconds from boot until the position estimate is ready (SITL: about 41).
+        #[arg(long, default_value_t = 2.0)]
+        position_ready_s: f64,
+        /// Heading at boot, degrees.
+        #[arg(long, default_value_t = 0.0)]
+        yaw_deg: f64,
+        /// Stop after this many seconds (default: run until killed).
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Scheduled faults: heartbeat-loss@AT+FOR, mode@AT=MODE, reboot@AT (seconds; repeatable).
+        #[arg(long = "fault")]
+        faults: Vec<String>,
+    },
 }
 
 fn parse_seeds(s: &str) -> Result<std::ops::Range<u64>> {
@@ -187,6 +206,41 @@ fn main() -> Result<()> {
             if let Some(p) = json {
                 std::fs::write(&p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
             }
+        }
+        Cmd::AutopilotDouble {
+            listen,
+            position_ready_s,
+            yaw_deg,
+            duration_s,
+            faults,
+        } => {
+            if !(position_ready_s.is_finite() && position_ready_s >= 0.0) {
+                bail!("--position-ready-s {position_ready_s}: must be a number of seconds >= 0");
+            }
+            let faults = faults
+                .iter()
+                .map(|f| minnav::sim::autopilot::Fault::parse(f).map_err(anyhow::Error::msg))
+                .collect::<Result<Vec<_>>>()?;
+            let opts = minnav::sim::autopilot::AutopilotOptions {
+                position_ready_s,
+                yaw_rad: yaw_deg.to_radians(),
+                faults,
+                ..Default::default()
+            };
+            eprintln!("autopilot double (not ArduCopter) listening on {listen}");
+            let ap = minnav::sim::autopilot::serve(&listen, cfg.vehicle.clone(), opts, cfg.sim.physics_rate_hz, duration_s)?;
+            let p = ap.vehicle.position;
+            println!(
+                "double: mode {} armed {} landed {} position [{:.2}, {:.2}, {:.2}] setpoints accepted {} rejected {}",
+                ap.mode.name(),
+                ap.armed,
+                ap.landed(),
+                p.x,
+                p.y,
+                p.z,
+                ap.setpoints_accepted,
+                ap.setpoints_rejected
+            );
         }
     }
     Ok(())

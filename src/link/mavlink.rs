@@ -15,7 +15,7 @@ use std::sync::mpsc;
 use std::sync::Arc;
 use std::time::Instant;
 
-type Conn = Arc<dyn MavConnection<MavMessage> + Send + Sync>;
+pub type Conn = Arc<dyn MavConnection<MavMessage> + Send + Sync>;
 
 /// What the reader thread reports.
 enum Incoming {

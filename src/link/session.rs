@@ -125,6 +125,10 @@ pub struct Session {
     /// We asked for LAND (a mode change of our own, not the pilot's).
     land_requested: bool,
     takeoff_started: f64,
+    /// A heartbeat has shown GUIDED since our takeoff sequence began.
+    guided_seen_in_takeoff: bool,
+    /// The pilot took over at some point: control returns only if configured.
+    overridden: bool,
     setpoints_sent: u64,
     commands_failed: u32,
     outbox: Vec<MavMessage>,
@@ -158,6 +162,8 @@ impl Session {
             outcomes: Vec::new(),
             land_requested: false,
             takeoff_started: 0.0,
+            guided_seen_in_takeoff: false,
+            overridden: false,
             setpoints_sent: 0,
             commands_failed: 0,
             outbox: Vec::new(),
@@ -323,6 +329,9 @@ impl Session {
         if to == LinkState::InControl {
             self.ever_commanded = true;
         }
+        if to == LinkState::PilotOverride {
+            self.overridden = true;
+        }
         self.statustext(sev, &text);
     }
 
@@ -394,7 +403,15 @@ impl Session {
                 if !self.position_ok(now) {
                     self.set_state(now, WaitingForPosition, "position estimate lost".into());
                 } else if self.controllable(now).is_ok() {
-                    self.set_state(now, InControl, "GUIDED, armed, airborne".into());
+                    if self.overridden && !self.cfg.resume_after_pilot_override {
+                        self.set_state(
+                            now,
+                            PilotOverride,
+                            "the pilot took over earlier; resume_after_pilot_override is off".into(),
+                        );
+                    } else {
+                        self.set_state(now, InControl, "GUIDED, armed, airborne".into());
+                    }
                 } else if self.arm_and_takeoff && !self.takeoff_attempted && !self.ever_commanded {
                     self.takeoff_attempted = true;
                     self.takeoff_started = now;
@@ -412,6 +429,9 @@ impl Session {
                 }
             }
             TakingOff => {
+                if hb.is_some_and(|h| h.mode == CopterMode::Guided) {
+                    self.guided_seen_in_takeoff = true;
+                }
                 let alt = self.local.map_or(0.0, |(_, p, _)| -p.z);
                 let sequence_failed = self.queue.is_empty()
                     && self.in_flight.is_none()
@@ -423,11 +443,8 @@ impl Session {
                 } else if now - self.takeoff_started > self.cfg.takeoff_timeout_s {
                     self.queue.clear();
                     self.set_state(now, Ready, "takeoff timed out; not retried".into());
-                } else if hb.is_some_and(|h| h.mode != CopterMode::Guided)
-                    && !self.queue.iter().any(|c| matches!(c, Command::SetMode(_)))
-                    && !self.in_flight.as_ref().is_some_and(|f| matches!(f.cmd, Command::SetMode(_)))
-                {
-                    // GUIDED was set (or never needed) and the mode is something else now: the pilot.
+                } else if self.guided_seen_in_takeoff && hb.is_some_and(|h| h.mode != CopterMode::Guided) {
+                    // The vehicle was in GUIDED and is in something else now: the pilot.
                     self.queue.clear();
                     self.set_state(
                         now,

@@ -2,6 +2,7 @@
 //! flow), vehicle dynamics, the virtual-time runner, and plots. Nothing here does I/O except
 //! the plot writer's caller.
 
+pub mod autopilot;
 pub mod frames;
 pub mod plot;
 pub mod render;
