@@ -13,6 +13,7 @@
 //!
 //! Perception, control and the simulator core are pure: inputs and `now` in, outputs out.
 
+pub mod app;
 pub mod baseline;
 pub mod bench;
 pub mod config;

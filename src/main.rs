@@ -81,6 +81,45 @@ enum Cmd {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// The onboard app: camera, optical flow, MinNav, ArduCopter Guided over MAVLink
+    /// (config [link], [fly]). Takes control only in GUIDED, armed and airborne.
+    Fly {
+        /// Arm and take off (GUIDED, MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_NAV_TAKEOFF to
+        /// link.takeoff_altitude_m). Without it MinNav never arms: the pilot takes off.
+        #[arg(long)]
+        arm_and_takeoff: bool,
+        /// Override link.connection (e.g. udpin:0.0.0.0:14550, /dev/ttyTHS1:921600).
+        #[arg(long)]
+        connection: Option<String>,
+        /// Override fly.camera_source.
+        #[arg(long)]
+        camera: Option<String>,
+        /// Play a video file camera in a loop (bench tests); otherwise its end is a camera stall.
+        #[arg(long)]
+        loop_video: bool,
+    },
+    /// The onboard app against an autopilot (ArduPilot SITL or the test double) with the
+    /// simulator's renderer as the camera, drawing the scenario at the reported pose. Prints
+    /// `success` or `failure <reason>`; exits 0 on success, 1 on failure.
+    Sitl {
+        /// Scenario file.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Random scenario seed (ignored with --scenario).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        arm_and_takeoff: bool,
+        /// Override link.connection (SITL: tcpout:127.0.0.1:5760).
+        #[arg(long)]
+        connection: Option<String>,
+        #[arg(long, value_enum, default_value_t = FlowKind::Oracle)]
+        flow: FlowKind,
+        /// Give up when control has not started within this many seconds (SITL needs about
+        /// 45 s from boot for its position estimate and takeoff).
+        #[arg(long, default_value_t = 120.0)]
+        wait_s: f64,
+    },
     /// A test double of ArduCopter in Guided mode (for CI without SITL): serves MAVLink on
     /// --listen, moved by the simulator's vehicle model. Not an autopilot.
     AutopilotDouble {
@@ -205,6 +244,67 @@ fn main() -> Result<()> {
             }
             if let Some(p) = json {
                 std::fs::write(&p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+            }
+        }
+        Cmd::Fly {
+            arm_and_takeoff,
+            connection,
+            camera,
+            loop_video,
+        } => {
+            let mut cfg = cfg.clone();
+            if let Some(c) = connection {
+                cfg.link.connection = c;
+            }
+            if let Some(c) = camera {
+                cfg.fly.camera_source = c;
+            }
+            cfg.validate()?;
+            let s = minnav::app::fly(
+                &cfg,
+                minnav::app::FlyOptions {
+                    arm_and_takeoff,
+                    loop_video,
+                },
+            )?;
+            minnav::app::report(&s);
+        }
+        Cmd::Sitl {
+            scenario,
+            seed,
+            arm_and_takeoff,
+            connection,
+            flow,
+            wait_s,
+        } => {
+            let mut cfg = cfg.clone();
+            if let Some(c) = connection {
+                cfg.link.connection = c;
+            }
+            cfg.validate()?;
+            if !(wait_s.is_finite() && wait_s > 0.0) {
+                bail!("--wait-s {wait_s}: must be a positive number of seconds");
+            }
+            let sc = match scenario {
+                Some(p) => Scenario::load(&p)?,
+                None => Scenario::generate(seed),
+            };
+            let (s, result) = minnav::app::sitl::sitl(
+                &cfg,
+                &sc,
+                minnav::app::sitl::SitlOptions {
+                    arm_and_takeoff,
+                    flow,
+                    wait_s,
+                },
+            )?;
+            minnav::app::report(&s);
+            match result {
+                Ok(()) => println!("success"),
+                Err(why) => {
+                    println!("failure {why}");
+                    std::process::exit(1);
+                }
             }
         }
         Cmd::AutopilotDouble {

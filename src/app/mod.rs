@@ -1,0 +1,424 @@
+//! The real-time driver of `minnav fly` and `minnav sitl` (tokio):
+//!
+//! ```text
+//! camera thread ──Latest<Captured> (newest only)──▶ inference thread (flow)
+//!      ──mpsc(1)──▶ control task: Pilot (detector on every field, navigator, dodge,
+//!                   supervisor + geofence) → Guard → VehicleLink (MAVLink reader thread / writer)
+//! ```
+//! Inference runs on its own std thread, never on the async workers. The control task wakes on
+//! every flow field (the dodge path is flow → detector → supervisor → link, at once) and on a
+//! `fly.control_rate_hz` tick, so setpoints repeat well inside GUID_TIMEOUT even when the camera
+//! stalls (then the guard sends hover, then LAND). SIGINT / SIGTERM: hover, then release.
+
+pub mod camera;
+pub mod latest;
+pub mod sitl;
+
+use crate::config::Config;
+use crate::control::pilot::Pilot;
+use crate::control::setpoint::Setpoint;
+use crate::control::{Geofence, Goal, VehicleState};
+use crate::flow::{FlowEstimator, FlowField, FramePair, Gray};
+use crate::geometry::{camera_angular_velocity, Intrinsics};
+use crate::link::safety::{Action, Guard};
+use crate::link::{LinkState, VehicleLink};
+use crate::perception::EgoMotion;
+use crate::sim::render::{true_flow, Frame};
+use anyhow::Result;
+use latest::Latest;
+use nalgebra::Point3;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// One camera frame, grayscale, with the telemetry at its capture.
+pub struct Captured {
+    pub seq: u64,
+    /// Companion clock, seconds.
+    pub t: f64,
+    pub width: usize,
+    pub height: usize,
+    pub gray: Vec<u8>,
+    pub state: Option<VehicleState>,
+    /// The rendered frame (sitl only): what the oracle's exact flow needs.
+    pub sim: Option<Frame>,
+}
+
+/// The flow for one frame (against the previous one).
+pub struct FlowOut {
+    pub seq: u64,
+    pub t_capture: f64,
+    pub flow: Result<FlowField, String>,
+    pub ego: Option<EgoMotion>,
+    pub inference_s: f64,
+}
+
+/// Camera motion between two frames from their telemetry.
+pub fn ego_between(a: &VehicleState, b: &VehicleState, dt: f64) -> EgoMotion {
+    let (pa, pb) = (a.pose(), b.pose());
+    let v = (a.velocity_ned_m_s + b.velocity_ned_m_s) / 2.0;
+    EgoMotion {
+        velocity_cam_m_s: pa.rot_world_from_camera().inverse() * v,
+        omega_cam_rad_s: camera_angular_velocity(&pa, &pb, dt),
+    }
+}
+
+/// Flow on every newest frame until `frames` closes; results go to `out` (capacity 1: while
+/// control is busy the camera slot keeps only the newest frame).
+pub fn spawn_inference(
+    mut est: Box<dyn FlowEstimator>,
+    frames: Arc<Latest<Captured>>,
+    out: tokio::sync::mpsc::Sender<FlowOut>,
+) -> std::thread::JoinHandle<()> {
+    std::thread::Builder::new()
+        .name("inference".into())
+        .spawn(move || {
+            let mut prev: Option<Captured> = None;
+            while let Some(next) = frames.take_blocking() {
+                let t0 = Instant::now();
+                let Some(p) = prev.take() else {
+                    prev = Some(next);
+                    continue;
+                };
+                let dt = next.t - p.t;
+                let truth = match (&p.sim, &next.sim) {
+                    (Some(a), Some(b)) => Some(true_flow(a, b)),
+                    _ => None,
+                };
+                let flow = if p.width != next.width || p.height != next.height || dt <= 0.0 {
+                    Err("frame size changed or time went backwards".to_string())
+                } else {
+                    let pair = FramePair {
+                        prev: Gray {
+                            width: p.width,
+                            height: p.height,
+                            data: &p.gray,
+                        },
+                        next: Gray {
+                            width: next.width,
+                            height: next.height,
+                            data: &next.gray,
+                        },
+                        t_prev: p.t,
+                        t_next: next.t,
+                        truth: truth.as_ref(),
+                    };
+                    est.estimate(&pair)
+                        .map_err(|e| e.to_string())
+                        .and_then(|f| f.check().map(|_| f).map_err(|e| e.to_string()))
+                };
+                let ego = match (&p.state, &next.state) {
+                    (Some(a), Some(b)) => Some(ego_between(a, b, dt)),
+                    _ => None,
+                };
+                let msg = FlowOut {
+                    seq: next.seq,
+                    t_capture: next.t,
+                    flow,
+                    ego,
+                    inference_s: t0.elapsed().as_secs_f64(),
+                };
+                prev = Some(next);
+                if out.blocking_send(msg).is_err() {
+                    return;
+                }
+            }
+        })
+        .expect("spawning the inference thread")
+}
+
+/// Goal and geofence, chosen when control starts, from the vehicle's state then.
+pub type Anchor = Box<dyn FnMut(&VehicleState) -> (Goal, Geofence) + Send>;
+
+/// `fly`: the goal lies `goal_distance_m` along the heading at control start; the fence is a
+/// box `geofence_radius_m` around that point, between the configured altitudes.
+pub fn anchor_along_heading(cfg: &Config) -> Anchor {
+    let f = cfg.fly.clone();
+    Box::new(move |s: &VehicleState| {
+        let p = s.position_ned_m;
+        let goal = Goal {
+            start: p,
+            heading_rad: s.yaw(),
+            distance_m: f.goal_distance_m,
+        };
+        let r = f.geofence_radius_m;
+        let fence = Geofence {
+            min: Point3::new(p.x - r, p.y - r, -f.geofence_max_altitude_m),
+            max: Point3::new(p.x + r, p.y + r, -f.geofence_min_altitude_m),
+        };
+        (goal, fence)
+    })
+}
+
+/// Latency of one percept: capture to setpoint written.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct LatencySample {
+    pub capture_to_written_s: f64,
+    pub inference_s: f64,
+}
+
+/// The control step without I/O: pilot, guard and their timing.
+pub struct Controller {
+    cfg: Config,
+    intrinsics: Intrinsics,
+    anchor: Anchor,
+    pilot: Option<Pilot>,
+    goal: Option<Goal>,
+    pub guard: Guard,
+    pub dodges: u32,
+}
+
+impl Controller {
+    pub fn new(cfg: &Config, intrinsics: Intrinsics, anchor: Anchor, now: f64) -> Self {
+        Self {
+            cfg: cfg.clone(),
+            intrinsics,
+            anchor,
+            pilot: None,
+            goal: None,
+            guard: Guard::new(cfg.fly.clone(), now),
+            dodges: 0,
+        }
+    }
+
+    pub fn goal(&self) -> Option<&Goal> {
+        self.goal.as_ref()
+    }
+
+    pub fn pilot(&self) -> Option<&Pilot> {
+        self.pilot.as_ref()
+    }
+
+    /// A frame was captured at `t`.
+    pub fn on_frame(&mut self, t: f64) {
+        self.guard.on_frame(t);
+    }
+
+    /// Perception on one flow field (the detector runs on every one). Returns true when it
+    /// started a dodge.
+    pub fn on_flow(&mut self, now: f64, f: &FlowOut, state: Option<&VehicleState>) -> bool {
+        let (Ok(flow), Some(ego)) = (&f.flow, f.ego) else {
+            if let Err(e) = &f.flow {
+                tracing::debug!(now, "invalid flow: {e}");
+            }
+            self.guard.on_flow(now, false);
+            if let Some(p) = self.pilot.as_mut() {
+                p.flow_failed();
+            }
+            return false;
+        };
+        self.guard.on_flow(now, true);
+        let (Some(p), Some(s)) = (self.pilot.as_mut(), state) else {
+            return false;
+        };
+        let percept = p.perceive(flow, &self.intrinsics, &ego);
+        let dodged = p.on_percept(now, &percept, s);
+        self.dodges += dodged as u32;
+        dodged
+    }
+
+    /// The action for this step.
+    pub fn decide(&mut self, now: f64, in_control: bool, state: Option<&VehicleState>) -> Action {
+        if in_control && self.pilot.is_none() {
+            if let Some(s) = state {
+                let (goal, fence) = (self.anchor)(s);
+                tracing::info!(now, ?goal, ?fence, "control starts");
+                self.pilot = Some(Pilot::minnav(&self.cfg, goal, fence, true, now));
+                self.goal = Some(goal);
+            }
+        }
+        let (decision, reached) = match (self.pilot.as_mut(), state) {
+            (Some(p), Some(s)) => (
+                p.step(now, s).setpoint,
+                self.goal.as_ref().is_some_and(|g| g.reached(&s.position_ned_m)),
+            ),
+            _ => (Setpoint::hover(now), false),
+        };
+        self.guard.step(now, in_control, reached, decision)
+    }
+}
+
+/// How a run ended.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Summary {
+    pub end: String,
+    pub link_state: LinkState,
+    pub setpoints_sent: u64,
+    pub dodges: u32,
+    pub frames_dropped: u64,
+    pub latency: Vec<LatencySample>,
+}
+
+impl Summary {
+    /// Mean and 95th percentile (ms) of capture -> written and of inference.
+    pub fn latency_ms(&self) -> Option<[f64; 4]> {
+        if self.latency.is_empty() {
+            return None;
+        }
+        let stat = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            (mean * 1e3, v[(v.len() * 95 / 100).min(v.len() - 1)] * 1e3)
+        };
+        let (a, b) = stat(self.latency.iter().map(|l| l.capture_to_written_s).collect());
+        let (c, d) = stat(self.latency.iter().map(|l| l.inference_s).collect());
+        Some([a, b, c, d])
+    }
+}
+
+/// Something outside the loop that can end it (the sitl monitor, a time limit): returns why.
+pub type StopCheck<'a> = dyn FnMut(f64, Option<&VehicleState>) -> Option<String> + Send + 'a;
+
+/// The control task. Ends after the guard releases the vehicle (shutdown signal or `stop`).
+pub async fn drive(
+    link: &mut dyn VehicleLink,
+    ctl: &mut Controller,
+    flows: &mut tokio::sync::mpsc::Receiver<FlowOut>,
+    frames: &Latest<Captured>,
+    telemetry: &Mutex<Option<VehicleState>>,
+    epoch: Instant,
+    stop: &mut StopCheck<'_>,
+) -> Result<Summary> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut sigint = signal(SignalKind::interrupt())?;
+    let mut sigterm = signal(SignalKind::terminate())?;
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / ctl.cfg.fly.control_rate_hz));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut latency = Vec::new();
+    let mut end = String::from("released");
+    let mut stopping = false;
+    loop {
+        let mut fresh: Option<(f64, f64)> = None;
+        let mut signalled = None;
+        tokio::select! {
+            f = flows.recv() => match f {
+                Some(f) => {
+                    let now = epoch.elapsed().as_secs_f64();
+                    link.poll(now)?;
+                    let st = link.vehicle_state();
+                    ctl.on_flow(now, &f, st.as_ref());
+                    fresh = Some((f.t_capture, f.inference_s));
+                }
+                None => tokio::time::sleep(Duration::from_millis(5)).await,
+            },
+            _ = tick.tick() => {}
+            _ = sigint.recv() => signalled = Some("SIGINT"),
+            _ = sigterm.recv() => signalled = Some("SIGTERM"),
+        }
+        let now = epoch.elapsed().as_secs_f64();
+        link.poll(now)?;
+        let state = link.vehicle_state();
+        *telemetry.lock().unwrap_or_else(|e| e.into_inner()) = state;
+        if let Some(t) = frames.last_put_t() {
+            ctl.on_frame(t);
+        }
+        if let Some(sig) = signalled {
+            tracing::info!(now, "{sig}: hover, then release");
+            end = sig.to_string();
+            ctl.guard.shutdown(now);
+        }
+        if !stopping {
+            if let Some(why) = stop(now, state.as_ref()) {
+                stopping = true;
+                end = why;
+                ctl.guard.shutdown(now);
+            }
+        }
+        let status = link.status();
+        if matches!(status.state, LinkState::Released) {
+            break;
+        }
+        let written = match ctl.decide(now, status.state.in_control(), state.as_ref()) {
+            Action::Send(sp) => link.send_setpoint(now, &sp)?,
+            Action::Hover(r) => {
+                tracing::debug!(now, %r, "hover");
+                link.send_setpoint(now, &Setpoint::hover(now))?
+            }
+            Action::Land(r) => {
+                if status.state != LinkState::Landing {
+                    tracing::warn!(now, %r, "LAND");
+                }
+                link.land(now)?;
+                false
+            }
+            Action::Release(r) => {
+                link.release(now, &r.to_string())?;
+                break;
+            }
+            Action::Silent => false,
+        };
+        if let (true, Some((t_capture, inference_s))) = (written, fresh) {
+            latency.push(LatencySample {
+                capture_to_written_s: epoch.elapsed().as_secs_f64() - t_capture,
+                inference_s,
+            });
+        }
+    }
+    let status = link.status();
+    Ok(Summary {
+        end,
+        link_state: status.state,
+        setpoints_sent: status.setpoints_sent,
+        dodges: ctl.dodges,
+        frames_dropped: frames.dropped(),
+        latency,
+    })
+}
+
+/// Print the run's summary lines.
+pub fn report(s: &Summary) {
+    println!("end: {} (link {:?})", s.end, s.link_state);
+    println!(
+        "setpoints sent: {}, dodges: {}, frames dropped: {}",
+        s.setpoints_sent, s.dodges, s.frames_dropped
+    );
+    if let Some([a, b, c, d]) = s.latency_ms() {
+        println!("latency capture->setpoint written: mean {a:.1} ms, p95 {b:.1} ms; inference mean {c:.1} ms, p95 {d:.1} ms; overhead beyond inference (mean) {:.1} ms", a - c);
+    }
+}
+
+/// Options of `minnav fly`.
+pub struct FlyOptions {
+    pub arm_and_takeoff: bool,
+    pub loop_video: bool,
+}
+
+/// `minnav fly`: camera, flow, core, guard and the MAVLink link, until released.
+pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
+    use anyhow::Context;
+    let epoch = Instant::now();
+    let source = camera::CameraSource::parse(&cfg.fly.camera_source);
+    let cap = source
+        .open()
+        .with_context(|| format!("fly.camera_source = {:?}", cfg.fly.camera_source))?;
+    let est = crate::flow::build(cfg.fly.flow, &cfg.flow).context("building the flow estimator")?;
+    if cfg.fly.flow == crate::flow::FlowKind::Oracle {
+        anyhow::bail!("fly.flow = \"oracle\" needs the simulator's ground truth; use \"dis\" on a real camera (or minnav sitl)");
+    }
+    let mut link = crate::link::mavlink::MavlinkLink::open(&cfg.link, opts.arm_and_takeoff, epoch)?;
+    let telemetry = Arc::new(Mutex::new(None));
+    let frames = Arc::new(Latest::new());
+    let (tx, mut rx) = tokio::sync::mpsc::channel(1);
+    let cam = camera::spawn(
+        source,
+        cap,
+        camera::CaptureOptions {
+            width: cfg.camera.width_px,
+            height: cfg.camera.height_px,
+            rate_hz: cfg.camera.rate_hz,
+            loop_file: opts.loop_video,
+        },
+        epoch,
+        telemetry.clone(),
+        frames.clone(),
+    );
+    let inf = spawn_inference(est, frames.clone(), tx);
+    let intr = Intrinsics::from_hfov(cfg.camera.width_px, cfg.camera.height_px, cfg.camera.hfov_deg);
+    let mut ctl = Controller::new(cfg, intr, anchor_along_heading(cfg), epoch.elapsed().as_secs_f64());
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
+    let summary = rt.block_on(drive(&mut link, &mut ctl, &mut rx, &frames, &telemetry, epoch, &mut |_, _| None));
+    frames.close();
+    drop(rx);
+    let _ = cam.join();
+    let _ = inf.join();
+    summary
+}

@@ -1,0 +1,170 @@
+//! `minnav sitl`: the onboard app with the simulator's renderer as its camera. The scenario is
+//! drawn at the pose the autopilot reports (LOCAL_POSITION_NED and ATTITUDE), collisions and
+//! the goal line are checked on that pose, and the run ends with `success` or
+//! `failure <reason>`. Works against ArduPilot SITL or the autopilot test double.
+//!
+//! The corridor is laid out when control starts: its axis points north (the goal direction),
+//! its start line through the vehicle, its floor at the EKF origin's altitude. The scenario's
+//! `goal_heading_deg` and `start_yaw_offset_deg` are not used (the autopilot decides where the
+//! vehicle points at takeoff).
+
+use super::latest::Latest;
+use super::{drive, spawn_inference, Captured, Controller, Summary};
+use crate::config::Config;
+use crate::control::{Geofence, Goal, VehicleState};
+use crate::flow::FlowKind;
+use crate::geometry::{Intrinsics, Pose};
+use crate::sim::render::Renderer;
+use crate::sim::scenario::Scenario;
+use crate::sim::scene::Scene;
+use anyhow::Result;
+use nalgebra::{Point3, Vector3};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+pub struct SitlOptions {
+    pub arm_and_takeoff: bool,
+    pub flow: FlowKind,
+    /// Give up when control has not started within this many seconds.
+    pub wait_s: f64,
+}
+
+/// Where the corridor lies in local NED: start point and control-start time.
+#[derive(Clone, Copy, Debug)]
+struct Layout {
+    origin_ned: Point3<f64>,
+    t0: f64,
+}
+
+impl Layout {
+    fn to_corridor(&self, p_ned: &Point3<f64>, start_y_m: f64) -> Point3<f64> {
+        Point3::new(p_ned.x - self.origin_ned.x, p_ned.y - self.origin_ned.y + start_y_m, p_ned.z)
+    }
+}
+
+/// Run `scenario` against the autopilot at `cfg.link.connection`. Returns the summary and
+/// `Ok(())` for success or `Err(reason)`.
+pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Summary, Result<(), String>)> {
+    let epoch = Instant::now();
+    let est = crate::flow::build(opts.flow, &cfg.flow)?;
+    let want_image = est.needs_images();
+    let mut link = crate::link::mavlink::MavlinkLink::open(&cfg.link, opts.arm_and_takeoff, epoch)?;
+    let c = scenario.corridor.clone();
+    let r = cfg.vehicle.collision_radius_m;
+    let layout: Arc<Mutex<Option<Layout>>> = Arc::new(Mutex::new(None));
+    let outcome: Arc<Mutex<Option<Result<(), String>>>> = Arc::new(Mutex::new(None));
+    let anchor = {
+        let layout = layout.clone();
+        let c = c.clone();
+        Box::new(move |s: &VehicleState| {
+            let p = s.position_ned_m;
+            *layout.lock().unwrap_or_else(|e| e.into_inner()) = Some(Layout {
+                origin_ned: p,
+                t0: epoch.elapsed().as_secs_f64(),
+            });
+            let y0 = p.y - c.start_y_m;
+            let goal = Goal {
+                start: p,
+                heading_rad: 0.0,
+                distance_m: c.goal_distance_m,
+            };
+            let fence = Geofence {
+                min: Point3::new(p.x - 1.0, y0 - c.width_m / 2.0 + r, -c.height_m + r),
+                max: Point3::new(p.x + c.length_m - r, y0 + c.width_m / 2.0 - r, -r),
+            };
+            (goal, fence)
+        })
+    };
+    let intr = Intrinsics::from_hfov(cfg.sim.render_width_px, cfg.sim.render_height_px, cfg.camera.hfov_deg);
+    let telemetry = Arc::new(Mutex::new(None::<VehicleState>));
+    let frames = Arc::new(Latest::new());
+    let cam = {
+        let (telemetry, frames, layout, outcome) = (telemetry.clone(), frames.clone(), layout.clone(), outcome.clone());
+        let (scenario, rate, time_limit) = (scenario.clone(), cfg.camera.rate_hz, cfg.sim.time_limit_s);
+        std::thread::Builder::new().name("sim-camera".into()).spawn(move || {
+            let mut scene = Scene::from_scenario(&scenario);
+            let renderer = Renderer::new(intr);
+            let period = Duration::from_secs_f64(1.0 / rate);
+            let mut next = Instant::now();
+            let mut seq = 0;
+            while !frames.is_closed() {
+                let now_i = Instant::now();
+                if next > now_i {
+                    std::thread::sleep(next - now_i);
+                }
+                next += period;
+                let lay = *layout.lock().unwrap_or_else(|e| e.into_inner());
+                let state = *telemetry.lock().unwrap_or_else(|e| e.into_inner());
+                let (Some(lay), Some(s)) = (lay, state) else { continue };
+                let t = epoch.elapsed().as_secs_f64();
+                let p = lay.to_corridor(&s.position_ned_m, scenario.corridor.start_y_m);
+                let v: Vector3<f64> = s.velocity_ned_m_s;
+                scene.update(t - lay.t0, &p, &v);
+                let (dist, cat) = scene.distance(&p);
+                let mut out = outcome.lock().unwrap_or_else(|e| e.into_inner());
+                if out.is_none() {
+                    if dist < r {
+                        *out = Some(Err(format!(
+                            "collision with {cat:?} at [{:.2}, {:.2}, {:.2}] (corridor x, y, height)",
+                            p.x, p.y, -p.z
+                        )
+                        .to_lowercase()));
+                    } else if p.x >= scenario.corridor.goal_distance_m {
+                        *out = Some(Ok(()));
+                    } else if t - lay.t0 > time_limit {
+                        *out = Some(Err(format!("timeout after {time_limit} s at x = {:.2} m", p.x)));
+                    }
+                }
+                drop(out);
+                let frame = renderer.render(&scene, &Pose::new(p, s.attitude), t, want_image, true);
+                seq += 1;
+                frames.put(
+                    t,
+                    Captured {
+                        seq,
+                        t,
+                        width: intr.width,
+                        height: intr.height,
+                        gray: frame.image.clone(),
+                        state: Some(s),
+                        sim: Some(frame),
+                    },
+                );
+            }
+        })?
+    };
+    let (tx, mut rx) = tokio::sync::mpsc::channel(1);
+    let inf = spawn_inference(est, frames.clone(), tx);
+    let mut ctl = Controller::new(cfg, intr, anchor, epoch.elapsed().as_secs_f64());
+    let wait_s = opts.wait_s;
+    let mut stop = {
+        let (outcome, layout) = (outcome.clone(), layout.clone());
+        move |now: f64, _: Option<&VehicleState>| -> Option<String> {
+            if let Some(o) = outcome.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
+                return Some(match o {
+                    Ok(()) => "success".into(),
+                    Err(e) => format!("failure {e}"),
+                });
+            }
+            if layout.lock().unwrap_or_else(|e| e.into_inner()).is_none() && now > wait_s {
+                let why = format!("no control within {wait_s} s");
+                *outcome.lock().unwrap_or_else(|e| e.into_inner()) = Some(Err(why.clone()));
+                return Some(format!("failure {why}"));
+            }
+            None
+        }
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
+    let summary = rt.block_on(drive(&mut link, &mut ctl, &mut rx, &frames, &telemetry, epoch, &mut stop));
+    frames.close();
+    drop(rx);
+    let _ = cam.join();
+    let _ = inf.join();
+    let summary = summary?;
+    let result = outcome
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .clone()
+        .unwrap_or_else(|| Err(format!("ended before an outcome: {} (link {:?})", summary.end, summary.link_state)));
+    Ok((summary, result))
+}
