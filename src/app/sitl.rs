@@ -37,7 +37,7 @@ struct Layout {
 }
 
 impl Layout {
-    fn to_corridor(&self, p_ned: &Point3<f64>, start_y_m: f64) -> Point3<f64> {
+    fn corridor_point(&self, p_ned: &Point3<f64>, start_y_m: f64) -> Point3<f64> {
         Point3::new(p_ned.x - self.origin_ned.x, p_ned.y - self.origin_ned.y + start_y_m, p_ned.z)
     }
 }
@@ -97,7 +97,7 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
                 let state = *telemetry.lock().unwrap_or_else(|e| e.into_inner());
                 let (Some(lay), Some(s)) = (lay, state) else { continue };
                 let t = epoch.elapsed().as_secs_f64();
-                let p = lay.to_corridor(&s.position_ned_m, scenario.corridor.start_y_m);
+                let p = lay.corridor_point(&s.position_ned_m, scenario.corridor.start_y_m);
                 let v: Vector3<f64> = s.velocity_ned_m_s;
                 scene.update(t - lay.t0, &p, &v);
                 let (dist, cat) = scene.distance(&p);
