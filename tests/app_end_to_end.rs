@@ -1,0 +1,198 @@
+//! End to end: the real `minnav` binary (`fly`, `sitl`) against the autopilot test double
+//! (`minnav autopilot-double`) over real UDP sockets, in real time.
+
+use opencv::core::{Mat, Scalar, Size, CV_8UC3};
+use opencv::prelude::*;
+use opencv::videoio;
+use std::io::Read;
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_minnav");
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("minnav-e2e-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn free_udp_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn double(port: u16, duration_s: f64, extra: &[&str]) -> Child {
+    Command::new(BIN)
+        .args([
+            "autopilot-double",
+            "--listen",
+            &format!("udpin:127.0.0.1:{port}"),
+            "--position-ready-s",
+            "1",
+        ])
+        .args(["--duration-s", &duration_s.to_string()])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+fn output(mut c: Child) -> (bool, String) {
+    let mut s = String::new();
+    c.stdout.take().unwrap().read_to_string(&mut s).unwrap();
+    let ok = c.wait().unwrap().success();
+    (ok, s)
+}
+
+fn sigterm(c: &Child) {
+    let ok = Command::new("kill")
+        .args(["-TERM", &c.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -TERM");
+}
+
+/// A test config: small camera, fast DIS, short stall-to-LAND.
+fn test_config(dir: &Path) -> PathBuf {
+    let text = include_str!("../config/default.toml")
+        .replace("width_px = 640", "width_px = 160")
+        .replace("height_px = 480", "height_px = 120")
+        .replace("dis_preset = \"medium\"", "dis_preset = \"ultrafast\"")
+        .replace("land_after_s = 5.0", "land_after_s = 2.0");
+    let p = dir.join("test.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// A textured video that pans right: `frames` frames of 160x120 at 20 fps, MJPG.
+fn video(dir: &Path, frames: usize) -> PathBuf {
+    let p = dir.join("pan.avi");
+    let fourcc = videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
+    let mut w = videoio::VideoWriter::new(p.to_str().unwrap(), fourcc, 20.0, Size::new(160, 120), true).unwrap();
+    assert!(w.is_opened().unwrap(), "VideoWriter (MJPG) must open");
+    for k in 0..frames {
+        let mut m = Mat::new_rows_cols_with_default(120, 160, CV_8UC3, Scalar::all(0.0)).unwrap();
+        for r in 0..120 {
+            for c in 0..160 {
+                let x = (c + 2 * k) as u64;
+                let h = (x.wrapping_mul(2654435761) ^ (r as u64).wrapping_mul(40503)) % 7;
+                let v = (((x / 6 + r as u64 / 6) % 2) * 150 + h * 15) as u8;
+                *m.at_2d_mut::<opencv::core::Vec3b>(r as i32, c as i32).unwrap() = opencv::core::Vec3b::from([v, v, v]);
+            }
+        }
+        w.write(&m).unwrap();
+    }
+    w.release().unwrap();
+    p
+}
+
+#[test]
+fn sitl_against_the_double_flies_past_a_tree_to_success() {
+    let dir = tmp("sitl");
+    let scenario = dir.join("short-tree.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"short-tree\"\n[corridor]\nlength_m = 7.0\nwidth_m = 4.5\nheight_m = 3.65\ngoal_heading_deg = 0.0\ngoal_distance_m = 4.5\n\
+         start_y_m = 0.0\nstart_h_m = 1.2\nstart_yaw_offset_deg = 0.0\ntexture_seed = 3\n[[motif]]\nkind = \"static_obstacles\"\n\
+         obstacles = [ { shape = \"tree\", x_m = 2.5, y_m = 0.1, radius_m = 0.25, height_m = 3.65, texture = \"bark\" } ]\n",
+    )
+    .unwrap();
+    let port = free_udp_port();
+    let d = double(port, 90.0, &[]);
+    std::thread::sleep(Duration::from_millis(300));
+    let t0 = Instant::now();
+    let out = Command::new(BIN)
+        .args([
+            "sitl",
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--arm-and-takeoff",
+            "--wait-s",
+            "30",
+        ])
+        .args(["--connection", &format!("udpout:127.0.0.1:{port}")])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    let mut d = d;
+    let _ = d.kill();
+    let _ = d.wait();
+    assert!(out.status.success(), "sitl failed after {:?}: {stdout}", t0.elapsed());
+    assert!(stdout.lines().any(|l| l == "success"), "{stdout}");
+    assert!(stdout.contains("latency capture->setpoint written"), "{stdout}");
+}
+
+/// Start the double and `minnav fly` with a video camera; stop fly with SIGTERM after
+/// `fly_s` seconds; return fly's stdout and the double's final line.
+fn fly_with_video(name: &str, frames: usize, loop_video: bool, fly_s: f64, faults: &[&str]) -> (String, String) {
+    let dir = tmp(name);
+    let cfg = test_config(&dir);
+    let vid = video(&dir, frames);
+    let port = free_udp_port();
+    let d = double(port, fly_s + 3.0, faults);
+    std::thread::sleep(Duration::from_millis(300));
+    let mut args = vec![
+        "--config".to_string(),
+        cfg.to_str().unwrap().into(),
+        "fly".into(),
+        "--arm-and-takeoff".into(),
+    ];
+    args.extend(["--camera".into(), vid.to_str().unwrap().into()]);
+    args.extend(["--connection".into(), format!("udpout:127.0.0.1:{port}")]);
+    if loop_video {
+        args.push("--loop-video".into());
+    }
+    let fly = Command::new(BIN)
+        .args(&args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs_f64(fly_s));
+    sigterm(&fly);
+    let (ok, fly_out) = output(fly);
+    assert!(ok, "fly exits cleanly on SIGTERM: {fly_out}");
+    let (_, dbl) = output(d);
+    (fly_out, dbl)
+}
+
+#[test]
+fn fly_takes_off_flies_on_camera_flow_and_sigterm_ends_in_hover() {
+    let (fly, dbl) = fly_with_video("fly", 60, true, 10.0, &[]);
+    assert!(fly.contains("end: SIGTERM"), "{fly}");
+    let sent: u64 = fly
+        .lines()
+        .find_map(|l| l.strip_prefix("setpoints sent: "))
+        .and_then(|l| l.split(',').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(sent > 50, "setpoints streamed while in control: {sent}; {fly}");
+    assert!(
+        dbl.contains("mode GUIDED armed true landed false"),
+        "hovering in GUIDED after release: {dbl}"
+    );
+}
+
+#[test]
+fn fly_camera_stall_hovers_then_lands() {
+    // A 1 s video: over before takeoff ends, so perception is stalled when control starts.
+    let (fly, dbl) = fly_with_video("stall", 20, false, 13.0, &[]);
+    assert!(fly.contains("end: SIGTERM"), "{fly}");
+    assert!(dbl.contains("mode LAND armed false landed true"), "landed and disarmed: {dbl}");
+}
+
+#[test]
+fn fly_pilot_mode_change_stops_commanding() {
+    // The pilot flips to LOITER 8 s after boot (control starts about 4-5 s after boot).
+    let (fly, dbl) = fly_with_video("override", 60, true, 12.0, &["--fault", "mode@8=LOITER"]);
+    assert!(fly.contains("end: SIGTERM"), "{fly}");
+    assert!(dbl.contains("mode LOITER armed true landed false"), "{dbl}");
+    let rejected: u64 = dbl.rsplit("rejected ").next().and_then(|n| n.trim().parse().ok()).unwrap();
+    assert!(
+        rejected <= 25,
+        "at most one heartbeat period of setpoints after the switch: {rejected}"
+    );
+}
