@@ -75,12 +75,12 @@ fn video(dir: &Path, frames: usize) -> PathBuf {
     assert!(w.is_opened().unwrap(), "VideoWriter (MJPG) must open");
     for k in 0..frames {
         let mut m = Mat::new_rows_cols_with_default(120, 160, CV_8UC3, Scalar::all(0.0)).unwrap();
-        for r in 0..120 {
-            for c in 0..160 {
-                let x = (c + 2 * k) as u64;
+        for r in 0..120i32 {
+            for c in 0..160i32 {
+                let x = c as u64 + 2 * k as u64;
                 let h = (x.wrapping_mul(2654435761) ^ (r as u64).wrapping_mul(40503)) % 7;
                 let v = (((x / 6 + r as u64 / 6) % 2) * 150 + h * 15) as u8;
-                *m.at_2d_mut::<opencv::core::Vec3b>(r as i32, c as i32).unwrap() = opencv::core::Vec3b::from([v, v, v]);
+                *m.at_2d_mut::<opencv::core::Vec3b>(r, c).unwrap() = opencv::core::Vec3b::from([v, v, v]);
             }
         }
         w.write(&m).unwrap();
