@@ -269,6 +269,9 @@ pub struct FlyConfig {
     pub camera_source: String,
     /// Flow estimator on real images: "dis" (the network once it lands).
     pub flow: crate::flow::FlowKind,
+    /// Perception runs on the flow field averaged over blocks of this many pixels a side
+    /// (640 x 480 / 4 = the 160 x 120 the core is tuned and benchmarked at).
+    pub perception_downsample: usize,
     /// Control loop rate; setpoints are sent at least this often while in control (well inside
     /// GUID_TIMEOUT).
     pub control_rate_hz: f64,
@@ -502,6 +505,17 @@ impl Config {
                 key: "fly.camera_source",
                 value: "\"\"".into(),
                 fix: "give a V4L2 device index (0) or path (/dev/video0), a GStreamer pipeline ending in appsink, or a video file".into(),
+            });
+        }
+        range("fly.perception_downsample", fl.perception_downsample as f64, 1.0, 8.0)?;
+        if self.camera.width_px / fl.perception_downsample < 16 || self.camera.height_px / fl.perception_downsample < 16 {
+            return Err(ConfigError::Invalid {
+                key: "fly.perception_downsample",
+                value: fl.perception_downsample.to_string(),
+                fix: format!(
+                    "camera.width_px / height_px ({} x {}) divided by it must stay at least 16 px",
+                    self.camera.width_px, self.camera.height_px
+                ),
             });
         }
         range("fly.control_rate_hz", fl.control_rate_hz, 2.0, 200.0)?;

@@ -120,6 +120,15 @@ enum Cmd {
         #[arg(long, default_value_t = 120.0)]
         wait_s: f64,
     },
+    /// Latency of the onboard app beyond inference at the camera resolution: frame conversion,
+    /// flow field -> setpoint written (UDP), and the dodge path alone.
+    BenchLatency {
+        #[arg(long, default_value_t = 200)]
+        iterations: usize,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// A test double of ArduCopter in Guided mode (for CI without SITL): serves MAVLink on
     /// --listen, moved by the simulator's vehicle model. Not an autopilot.
     AutopilotDouble {
@@ -305,6 +314,51 @@ fn main() -> Result<()> {
                     println!("failure {why}");
                     std::process::exit(1);
                 }
+            }
+        }
+        Cmd::BenchLatency { iterations, json } => {
+            if iterations == 0 {
+                bail!("--iterations 0: give at least 1");
+            }
+            let r = minnav::app::bench::run(&cfg, iterations)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                let p = |name: &str, s: &minnav::app::bench::Stats| {
+                    println!(
+                        "{name}: mean {:.2} ms, p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+                        s.mean_ms, s.p50_ms, s.p99_ms, s.max_ms
+                    )
+                };
+                println!("{}x{} px, {} iterations", r.width_px, r.height_px, r.iterations);
+                p("capture conversion (BGR -> gray)", &r.capture_conversion);
+                p("flow field -> setpoint written", &r.flow_to_setpoint);
+                p("  of which block-averaging to the perception resolution", &r.downsampling);
+                p(
+                    &format!(
+                        "  of which perception at {}x{} (detector + free space)",
+                        r.perception_width_px, r.perception_height_px
+                    ),
+                    &r.perception,
+                );
+                p(
+                    "  of which navigator + supervisor + guard + MAVLink encode + UDP write",
+                    &r.control_and_link,
+                );
+                p("detector alone", &r.detector);
+                p(
+                    "for comparison, perception on the full-resolution flow",
+                    &r.full_resolution_perception,
+                );
+                p("dodge: confirming flow field -> dodge setpoint written", &r.dodge_flow_to_setpoint);
+                let over = r.capture_conversion.mean_ms + r.flow_to_setpoint.mean_ms;
+                println!("overhead beyond inference per frame (mean): {over:.2} ms");
+                println!(
+                    "dodge reaction from the first frame showing the object: {} frame interval(s) ({:.0} ms) + inference + {:.2} ms",
+                    r.detector_frames - 1,
+                    (r.detector_frames - 1) as f64 * 1e3 / r.camera_rate_hz,
+                    r.capture_conversion.mean_ms + r.dodge_flow_to_setpoint.mean_ms
+                );
             }
         }
         Cmd::AutopilotDouble {

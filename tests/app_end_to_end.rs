@@ -61,7 +61,8 @@ fn test_config(dir: &Path) -> PathBuf {
         .replace("width_px = 640", "width_px = 160")
         .replace("height_px = 480", "height_px = 120")
         .replace("dis_preset = \"medium\"", "dis_preset = \"ultrafast\"")
-        .replace("land_after_s = 5.0", "land_after_s = 2.0");
+        .replace("land_after_s = 5.0", "land_after_s = 2.0")
+        .replace("perception_downsample = 4", "perception_downsample = 1");
     let p = dir.join("test.toml");
     std::fs::write(&p, text).unwrap();
     p

@@ -10,6 +10,7 @@
 //! `fly.control_rate_hz` tick, so setpoints repeat well inside GUID_TIMEOUT even when the camera
 //! stalls (then the guard sends hover, then LAND). SIGINT / SIGTERM: hover, then release.
 
+pub mod bench;
 pub mod camera;
 pub mod latest;
 pub mod sitl;
@@ -62,10 +63,55 @@ pub fn ego_between(a: &VehicleState, b: &VehicleState, dt: f64) -> EgoMotion {
     }
 }
 
+/// The flow field averaged over `k` x `k` blocks, at the resolution perception runs at (the
+/// core's thresholds are tuned at the simulator's 160 x 120). Displacements and sigmas are in
+/// the small image's pixels; a block's sigma is its largest (an uncertain rim stays visible).
+pub fn downsample_flow(f: &FlowField, k: usize) -> FlowField {
+    if k <= 1 {
+        return f.clone();
+    }
+    let (w, h) = (f.width / k, f.height / k);
+    let n = w * h;
+    let (mut u, mut v, mut su, mut sv) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
+    let inv = 1.0 / (k * k) as f32;
+    let kf = k as f32;
+    for r in 0..h {
+        for c in 0..w {
+            let (mut au, mut av, mut mu, mut mv) = (0f32, 0f32, 0f32, 0f32);
+            for rr in r * k..r * k + k {
+                let row = rr * f.width;
+                for cc in c * k..c * k + k {
+                    let i = row + cc;
+                    au += f.u[i];
+                    av += f.v[i];
+                    mu = mu.max(f.sigma_u[i]);
+                    mv = mv.max(f.sigma_v[i]);
+                }
+            }
+            let j = r * w + c;
+            u[j] = au * inv / kf;
+            v[j] = av * inv / kf;
+            su[j] = mu / kf;
+            sv[j] = mv / kf;
+        }
+    }
+    FlowField {
+        width: w,
+        height: h,
+        t: f.t,
+        dt_s: f.dt_s,
+        u,
+        v,
+        sigma_u: su,
+        sigma_v: sv,
+    }
+}
+
 /// Flow on every newest frame until `frames` closes; results go to `out` (capacity 1: while
 /// control is busy the camera slot keeps only the newest frame).
 pub fn spawn_inference(
     mut est: Box<dyn FlowEstimator>,
+    downsample: usize,
     frames: Arc<Latest<Captured>>,
     out: tokio::sync::mpsc::Sender<FlowOut>,
 ) -> std::thread::JoinHandle<()> {
@@ -105,6 +151,7 @@ pub fn spawn_inference(
                     est.estimate(&pair)
                         .map_err(|e| e.to_string())
                         .and_then(|f| f.check().map(|_| f).map_err(|e| e.to_string()))
+                        .map(|f| downsample_flow(&f, downsample))
                 };
                 let ego = match (&p.state, &next.state) {
                     (Some(a), Some(b)) => Some(ego_between(a, b, dt)),
@@ -411,8 +458,9 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
         telemetry.clone(),
         frames.clone(),
     );
-    let inf = spawn_inference(est, frames.clone(), tx);
-    let intr = Intrinsics::from_hfov(cfg.camera.width_px, cfg.camera.height_px, cfg.camera.hfov_deg);
+    let k = cfg.fly.perception_downsample;
+    let inf = spawn_inference(est, k, frames.clone(), tx);
+    let intr = Intrinsics::from_hfov(cfg.camera.width_px / k, cfg.camera.height_px / k, cfg.camera.hfov_deg);
     let mut ctl = Controller::new(cfg, intr, anchor_along_heading(cfg), epoch.elapsed().as_secs_f64());
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
     let summary = rt.block_on(drive(&mut link, &mut ctl, &mut rx, &frames, &telemetry, epoch, &mut |_, _| None));
@@ -421,4 +469,33 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
     let _ = cam.join();
     let _ = inf.join();
     summary
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn downsampled_flow_keeps_motion_in_small_pixels_and_the_worst_sigma() {
+        let (w, h) = (8, 4);
+        let mut f = FlowField {
+            width: w,
+            height: h,
+            t: 1.0,
+            dt_s: 0.05,
+            u: vec![4.0; w * h],
+            v: (0..w * h).map(|i| (i % w) as f32).collect(),
+            sigma_u: vec![0.4; w * h],
+            sigma_v: vec![0.4; w * h],
+        };
+        f.sigma_u[w + 1] = 8.0;
+        let d = downsample_flow(&f, 2);
+        assert_eq!((d.width, d.height, d.t, d.dt_s), (4, 2, 1.0, 0.05));
+        assert_eq!(d.u, vec![2.0; 8], "4 px in the big image = 2 px in the half-size one");
+        assert_eq!(d.v[0], 0.25, "mean of columns 0 and 1, halved");
+        assert_eq!(d.sigma_u[0], 4.0, "the block's worst sigma, halved");
+        assert_eq!(d.sigma_u[1], 0.2);
+        assert!(d.check().is_ok());
+        assert_eq!(downsample_flow(&f, 1).u, f.u);
+    }
 }

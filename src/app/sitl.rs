@@ -134,7 +134,8 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
         })?
     };
     let (tx, mut rx) = tokio::sync::mpsc::channel(1);
-    let inf = spawn_inference(est, frames.clone(), tx);
+    // Rendered at the perception resolution already.
+    let inf = spawn_inference(est, 1, frames.clone(), tx);
     let mut ctl = Controller::new(cfg, intr, anchor, epoch.elapsed().as_secs_f64());
     let wait_s = opts.wait_s;
     let mut stop = {
