@@ -575,6 +575,32 @@ mod tests {
     }
 
     #[test]
+    fn the_corgi210_config_is_valid_and_flies_over_serial() {
+        let c = Config::from_toml_str(include_str!("../config/corgi210.toml"), "config/corgi210.toml").unwrap();
+        assert_eq!(
+            crate::link::Address::parse(&c.link.connection).unwrap(),
+            crate::link::Address::Serial {
+                device: "/dev/ttyTHS1".into(),
+                baud: 921600
+            }
+        );
+        assert!(c.fly.camera_source.contains("appsink"));
+    }
+
+    #[test]
+    fn link_and_fly_keys_are_validated() {
+        let text = include_str!("../config/default.toml").replace("connection = \"udpin:0.0.0.0:14550\"", "connection = \"udp:1.2.3.4\"");
+        let e = Config::from_toml_str(&text, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("link.connection") && e.contains("Fix:"), "{e}");
+        let text = include_str!("../config/default.toml").replace("control_rate_hz = 20.0", "control_rate_hz = 0.5");
+        let e = Config::from_toml_str(&text, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("fly.control_rate_hz"), "{e}");
+        let text = include_str!("../config/default.toml").replace("goal_action = \"hover\"", "goal_action = \"rtl\"");
+        let e = Config::from_toml_str(&text, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("goal_action") || e.contains("rtl"), "{e}");
+    }
+
+    #[test]
     fn missing_file_says_how_to_fix() {
         let e = Config::load(Path::new("/nonexistent/minnav.toml")).unwrap_err().to_string();
         assert!(e.contains("--config"), "{e}");

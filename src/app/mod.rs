@@ -441,7 +441,7 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
     if cfg.fly.flow == crate::flow::FlowKind::Oracle {
         anyhow::bail!("fly.flow = \"oracle\" needs the simulator's ground truth; use \"dis\" on a real camera (or minnav sitl)");
     }
-    let mut link = crate::link::mavlink::MavlinkLink::open(&cfg.link, opts.arm_and_takeoff, epoch)?;
+    let mut link = crate::link::mavlink::MavlinkLink::open_patiently(&cfg.link, opts.arm_and_takeoff, epoch, 30.0)?;
     let telemetry = Arc::new(Mutex::new(None));
     let frames = Arc::new(Latest::new());
     let (tx, mut rx) = tokio::sync::mpsc::channel(1);

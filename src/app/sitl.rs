@@ -48,7 +48,7 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
     let epoch = Instant::now();
     let est = crate::flow::build(opts.flow, &cfg.flow)?;
     let want_image = est.needs_images();
-    let mut link = crate::link::mavlink::MavlinkLink::open(&cfg.link, opts.arm_and_takeoff, epoch)?;
+    let mut link = crate::link::mavlink::MavlinkLink::open_patiently(&cfg.link, opts.arm_and_takeoff, epoch, opts.wait_s)?;
     let c = scenario.corridor.clone();
     let r = cfg.vehicle.collision_radius_m;
     let layout: Arc<Mutex<Option<Layout>>> = Arc::new(Mutex::new(None));

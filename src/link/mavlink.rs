@@ -116,6 +116,21 @@ impl MavlinkLink {
         })
     }
 
+    /// [`MavlinkLink::open`], retried every `reconnect_interval_s` while the peer is not there
+    /// yet (a TCP server still booting), for up to `patience_s` seconds.
+    pub fn open_patiently(cfg: &LinkConfig, arm_and_takeoff: bool, epoch: Instant, patience_s: f64) -> Result<Self, LinkError> {
+        let start = Instant::now();
+        loop {
+            match Self::open(cfg, arm_and_takeoff, epoch) {
+                Ok(l) => return Ok(l),
+                Err(LinkError::Open { .. }) if start.elapsed().as_secs_f64() < patience_s => {
+                    std::thread::sleep(std::time::Duration::from_secs_f64(cfg.reconnect_interval_s));
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
     pub fn session(&self) -> &Session {
         &self.session
     }

@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Bench test against ArduPilot SITL: starts the ArduCopter SITL binary you built with
+# ArduPilot's own instructions (path in ARDUCOPTER_SITL), flies a scenario with `minnav sitl`
+# and prints the outcome: a line `success` or `failure <reason>`. Exit status 0 on success.
+#
+#   ARDUCOPTER_SITL=/path/to/ardupilot/build/sitl/bin/arducopter scripts/sitl-bench.sh [SCENARIO.toml | SEED]
+#
+# Optional: ARDUCOPTER_DEFAULTS (parameter file; default: Tools/autotest/default_params/copter.parm
+# of the tree the binary was built in), SITL_SPEEDUP (default 1), SITL_INSTANCE (default 0,
+# MAVLink on TCP 5760 + 10 * instance). This script never builds ArduPilot.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ -z "${ARDUCOPTER_SITL:-}" ]; then
+    echo "error: set ARDUCOPTER_SITL to the arducopter SITL binary (built per ArduPilot's instructions: ./waf configure --board sitl && ./waf copter)" >&2
+    exit 2
+fi
+if [ ! -x "$ARDUCOPTER_SITL" ]; then
+    echo "error: ARDUCOPTER_SITL=$ARDUCOPTER_SITL is not an executable file" >&2
+    exit 2
+fi
+arg="${1:-0}"
+defaults="${ARDUCOPTER_DEFAULTS:-$(cd "$(dirname "$ARDUCOPTER_SITL")/../../.." 2>/dev/null && pwd)/Tools/autotest/default_params/copter.parm}"
+if [ ! -f "$defaults" ]; then
+    echo "error: no SITL parameter file at $defaults; set ARDUCOPTER_DEFAULTS to ArduPilot's Tools/autotest/default_params/copter.parm" >&2
+    exit 2
+fi
+instance="${SITL_INSTANCE:-0}"
+port=$((5760 + 10 * instance))
+speedup="${SITL_SPEEDUP:-1}"
+cargo build --release
+work="$(mktemp -d)"
+sitl_pid=""
+cleanup() {
+    if [ -n "$sitl_pid" ]; then kill "$sitl_pid" 2>/dev/null || true; wait "$sitl_pid" 2>/dev/null || true; fi
+    rm -rf "$work"
+}
+trap cleanup EXIT
+# SITL exits when its parent dies; this shell stays alive as its parent until the flight ends.
+# --serial0 tcp:0 boots at once instead of waiting for a client.
+(cd "$work" && exec "$ARDUCOPTER_SITL" --model quad --speedup "$speedup" -I "$instance" \
+    --defaults "$defaults" --serial0 tcp:0 > "$work/sitl.log" 2>&1) &
+sitl_pid=$!
+echo "SITL $ARDUCOPTER_SITL (pid $sitl_pid), MAVLink on tcp:127.0.0.1:$port, log $work/sitl.log"
+if [ -f "$arg" ]; then
+    scen=(--scenario "$arg")
+else
+    scen=(--seed "$arg")
+fi
+set +e
+./target/release/minnav sitl "${scen[@]}" --arm-and-takeoff --connection "tcpout:127.0.0.1:$port" --wait-s 180
+rc=$?
+set -e
+exit $rc
