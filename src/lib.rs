@@ -8,8 +8,11 @@
 //! - [`perception`]: free space (largest low-flow region) and the dynamic-obstacle detector.
 //! - [`control`]: navigator (explore / align / forward), dodge planner, supervisor, setpoints.
 //! - [`baseline`]: the metric-depth reference planner.
-//! - [`sim`]: scenarios, scene, renderer, vehicle, closed-loop runner, plots.
+//! - [`sim`]: scenarios, scene, renderer, vehicle, closed-loop runner, plots, and the autopilot
+//!   test double (`sim::autopilot`).
 //! - [`bench`]: the benchmark suite over seeds and methods.
+//! - [`link`]: ArduCopter Guided over MAVLink 2: codec, sans-I/O session, safety guard, I/O edge.
+//! - [`app`]: the real-time driver of `fly` and `sitl` (tokio; camera and inference threads).
 //!
 //! Perception, control and the simulator core are pure: inputs and `now` in, outputs out.
 
