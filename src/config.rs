@@ -97,6 +97,11 @@ pub struct FreeSpaceConfig {
     pub clear_distance_m: f64,
     /// Flow with sigma above this is unreliable and is not counted as free.
     pub max_sigma_px: f64,
+    /// Uncertain low flow (sigma over `max_sigma_px`) still counts as free where it is a thin
+    /// seam inside reliable free space: within this many pixels of reliable free flow and not
+    /// within this many of flow over the threshold (a motion boundary between two far
+    /// surfaces). 0 makes every uncertain pixel an obstacle.
+    pub uncertain_obstacle_reach_px: u32,
     /// Smallest free region that counts, as a fraction of the image.
     pub min_area_fraction: f64,
     /// Lateral speed below which flow magnitude says nothing about depth.
@@ -138,21 +143,24 @@ pub struct NavigatorConfig {
     pub explore_speed_y_m_s: f64,
     /// Exploration period tau_E.
     pub explore_duration_s: f64,
-    /// Alignment (Eq. 4): the move is K (x_F - x0) tau with K = gain * reference_width /
-    /// (angular size of the free region * tau), i.e. the free region's apparent size stands in
-    /// for its distance (a gap of about `align_reference_width_m` seen at angular size s is
-    /// about width / s away). Gains are dimensionless.
+    /// Alignment (Eq. 4): move by gain * distance * (x_F - x0) in the image plane, toward the
+    /// free region's centre, as one position target (the proportional position controller
+    /// does the rest). The distance to what frames the free region comes from its flow
+    /// (`align_scale_from_flow`, the exploratory move gives the scale) or else from its
+    /// apparent size (a gap of about `align_reference_width_m` seen at angular size s is about
+    /// width / s away). Gains are dimensionless.
     pub align_gain_x: f64,
     pub align_gain_y: f64,
     pub align_reference_width_m: f64,
-    /// Take the distance to the free region's frame from its flow (lateral speed known) rather
-    /// than from its apparent size.
     pub align_scale_from_flow: bool,
     /// Largest angle between the alignment move and the optical axis (90 = sideways only, as
     /// in the paper; less adds forward motion so the move stays in view).
     pub align_max_bearing_deg: f64,
-    pub align_duration_s: f64,
-    pub align_max_speed_m_s: f64,
+    /// Largest alignment move, and when it counts as done: within the tolerance of its target
+    /// and slower than `settle_speed_m_s`, or after the timeout.
+    pub align_max_offset_m: f64,
+    pub align_tolerance_m: f64,
+    pub align_timeout_s: f64,
     /// Heading PID on the goal direction.
     pub heading_kp_1_s: f64,
     pub heading_ki_1_s2: f64,
@@ -350,8 +358,9 @@ impl Config {
         nonneg("navigator.align_gain_y", n.align_gain_y)?;
         pos("navigator.align_reference_width_m", n.align_reference_width_m)?;
         range("navigator.align_max_bearing_deg", n.align_max_bearing_deg, 5.0, 90.0)?;
-        pos("navigator.align_duration_s", n.align_duration_s)?;
-        pos("navigator.align_max_speed_m_s", n.align_max_speed_m_s)?;
+        pos("navigator.align_max_offset_m", n.align_max_offset_m)?;
+        pos("navigator.align_tolerance_m", n.align_tolerance_m)?;
+        pos("navigator.align_timeout_s", n.align_timeout_s)?;
         pos("navigator.heading_kp_1_s", n.heading_kp_1_s)?;
         nonneg("navigator.heading_ki_1_s2", n.heading_ki_1_s2)?;
         nonneg("navigator.heading_kd", n.heading_kd)?;

@@ -12,7 +12,7 @@
 use super::setpoint::{Setpoint, SetpointFrame, Yaw};
 use super::{Goal, VehicleState};
 use crate::config::NavigatorConfig;
-use crate::geometry::wrap_pi;
+use crate::geometry::{heading_to_ned, wrap_pi};
 use crate::perception::free_space::FreeSpace;
 use nalgebra::{Vector2, Vector3};
 
@@ -30,7 +30,9 @@ pub enum Phase {
     },
     Align {
         since: f64,
-        velocity_body: [f64; 3],
+        /// Position target, local NED, and the heading held meanwhile.
+        target_ned: [f64; 3],
+        yaw: f64,
     },
     Turn {
         since: f64,
@@ -152,15 +154,17 @@ impl Navigator {
                     let v = Vector3::new(0.0, self.sign[0] * c.explore_speed_x_m_s, self.sign[1] * c.explore_speed_y_m_s);
                     return Setpoint::velocity(now, SetpointFrame::BodyNed, self.limit_altitude(v, state), hold_yaw);
                 }
-                Phase::Align { since, velocity_body } => {
-                    if now - since >= c.align_duration_s {
+                Phase::Align { since, target_ned, yaw } => {
+                    let target = Vector3::from(target_ned);
+                    let arrived = (target - state.position_ned_m.coords).norm() < c.align_tolerance_m
+                        && state.velocity_ned_m_s.norm() < c.settle_speed_m_s;
+                    if arrived || now - since >= c.align_timeout_s {
                         self.phase = Phase::Turn { since: now };
                         self.integral = 0.0;
                         self.last_err = None;
                         continue;
                     }
-                    let v = Vector3::from(velocity_body);
-                    return Setpoint::velocity(now, SetpointFrame::BodyNed, self.limit_altitude(v, state), hold_yaw);
+                    return Setpoint::position(now, SetpointFrame::LocalNed, target, Yaw::Angle(yaw));
                 }
                 Phase::Face { since } | Phase::Turn { since } => {
                     let err = wrap_pi(self.goal.heading_rad - state.yaw());
@@ -220,21 +224,26 @@ impl Navigator {
             .and_then(|f| f.boundary_depth_m.filter(|_| c.align_scale_from_flow))
             .unwrap_or(c.align_reference_width_m / size)
             .clamp(0.2, 4.0);
-        let k = distance / c.align_duration_s;
-        let mut v = Vector3::new(0.0, c.align_gain_x * k * centre.x, c.align_gain_y * k * centre.y);
+        let mut d = Vector3::new(0.0, c.align_gain_x * distance * centre.x, c.align_gain_y * distance * centre.y);
         // Keep the move inside the camera's view: a purely sideways move can run into what the
         // forward camera cannot see; some forward motion keeps its direction within
         // `align_max_bearing_deg` of the optical axis.
         if c.align_max_bearing_deg < 90.0 {
-            v.x = v.y.hypot(v.z) / c.align_max_bearing_deg.to_radians().tan();
+            d.x = d.y.hypot(d.z) / c.align_max_bearing_deg.to_radians().tan();
         }
-        let n = v.norm();
-        if n > c.align_max_speed_m_s {
-            v *= c.align_max_speed_m_s / n;
+        let n = d.norm();
+        if n > c.align_max_offset_m {
+            d *= c.align_max_offset_m / n;
         }
+        // Stay inside the altitude band.
+        let alt = state.altitude_m() - d.z;
+        d.z -= (c.min_altitude_m - alt).max(0.0) - (alt - c.max_altitude_m).max(0.0);
+        let yaw = state.yaw();
+        let target = state.position_ned_m.coords + heading_to_ned(&d, yaw);
         Phase::Align {
             since: now,
-            velocity_body: [v.x, v.y, v.z],
+            target_ned: [target.x, target.y, target.z],
+            yaw,
         }
     }
 
@@ -317,7 +326,7 @@ mod tests {
         let mut t = 0.0;
         let mut seen = Vec::new();
         let mut explore_dirs = Vec::new();
-        let mut align_v = None;
+        let mut align_target = None;
         while t < 12.0 && nav.iterations < 2 {
             // Free space to the right of centre, seen during exploration.
             let f = free_at(t, 0.3, 0.0);
@@ -333,7 +342,10 @@ mod tests {
                         explore_dirs.push((v.y.signum(), v.z.signum()));
                     }
                 }
-                Phase::Align { .. } => align_v = sp.velocity_m_s,
+                Phase::Align { target_ned, .. } => {
+                    assert_eq!(sp.position_m, Some(Vector3::from(target_ned)), "aligns with a position target");
+                    align_target = Some(target_ned);
+                }
                 _ => {}
             }
             t += dt;
@@ -345,12 +357,13 @@ mod tests {
             [(1.0, 1.0), (-1.0, -1.0), (1.0, 1.0)],
             "signs alternate every iteration"
         );
-        let v = align_v.unwrap();
-        // Free region of apparent size 0.7 (normalised): K = 0.7 m / (0.7 tau).
-        let expected = cfg.align_gain_x * cfg.align_reference_width_m / (0.7 * cfg.align_duration_s) * 0.3;
+        let target = align_target.unwrap();
+        // Free region of apparent size 0.7 (normalised) and no depth from flow: about
+        // 0.7 m / 0.7 = 1 m away, so a centre 0.3 to the right is 0.3 m to the right.
+        let expected = cfg.align_gain_x * cfg.align_reference_width_m / 0.7 * 0.3;
         assert!(
-            v.y > 0.0 && (v.y - expected.min(cfg.align_max_speed_m_s)).abs() < 1e-9,
-            "aligns toward free space: {v:?}"
+            (target[1] - expected).abs() < 1e-9 && target[0].abs() < 1e-9 && (target[2] + 1.2).abs() < 1e-9,
+            "aligns toward free space: {target:?}"
         );
     }
 

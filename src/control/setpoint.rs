@@ -65,6 +65,19 @@ impl Setpoint {
         }
     }
 
+    /// Go to a position (LOCAL_NED: absolute; body offset frames: relative), e.g. with an
+    /// explicit yaw so the nose does not turn toward the direction of travel.
+    pub fn position(t: f64, frame: SetpointFrame, p: Vector3<f64>, yaw: Yaw) -> Self {
+        Self {
+            t,
+            frame,
+            position_m: Some(p),
+            velocity_m_s: None,
+            accel_m_s2: None,
+            yaw,
+        }
+    }
+
     pub fn acceleration(t: f64, frame: SetpointFrame, a: Vector3<f64>, yaw: Yaw) -> Self {
         Self {
             t,
@@ -119,6 +132,8 @@ mod tests {
         let a = Setpoint::acceleration(0.0, SetpointFrame::LocalNed, Vector3::x(), Yaw::Rate(0.0));
         // 3135 (acceleration only, yaw and yaw rate ignored) with yaw rate used: 3135 - 2048.
         assert_eq!(a.type_mask(), 1087);
+        let p = Setpoint::position(0.0, SetpointFrame::LocalNed, Vector3::x(), Yaw::Angle(0.0));
+        assert_eq!(p.type_mask(), 2552);
         assert_eq!(SetpointFrame::BodyNed.mav_frame(), 8);
     }
 }

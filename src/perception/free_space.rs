@@ -68,17 +68,28 @@ pub fn derotated_magnitude(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, de
 }
 
 /// The free-space mask: 255 where free. A pixel is free when its flow is below the larger of
-/// the metric threshold and `relative_fraction` of the flow at `relative_percentile`: the
-/// second keeps what lies well behind a near wall (seen through its gap) free.
+/// the metric threshold and `relative_fraction` of the flow at `relative_percentile` (the
+/// second keeps what lies well behind a near wall, seen through its gap, free) and it is either
+/// certain or a thin uncertain seam inside certain free space, away from high flow.
 pub fn free_mask(flow: &FlowField, mag: &[f64], thresh_px: f64, cfg: &FreeSpaceConfig) -> (Vec<u8>, f64) {
     let step = (mag.len() / 4000).max(1);
     let mut sample: Vec<f64> = mag.iter().step_by(step).copied().collect();
     let idx = ((sample.len() as f64 * cfg.relative_percentile) as usize).min(sample.len().saturating_sub(1));
     let (_, p, _) = sample.select_nth_unstable_by(idx, |a, b| a.total_cmp(b));
     let thresh = thresh_px.max(cfg.relative_fraction * *p);
+    let high: Vec<bool> = mag.iter().map(|&m| m >= thresh).collect();
+    let certain: Vec<bool> = (0..mag.len()).map(|i| (flow.sigma(i) as f64) < cfg.max_sigma_px).collect();
+    let certain_free: Vec<bool> = (0..mag.len()).map(|i| certain[i] && !high[i]).collect();
+    let r = cfg.uncertain_obstacle_reach_px as usize;
+    let near_high = dilate(&high, flow.width, flow.height, r);
+    let near_free = dilate(&certain_free, flow.width, flow.height, r);
     let mask = (0..mag.len())
         .map(|i| {
-            if mag[i] < thresh && (flow.sigma(i) as f64) < cfg.max_sigma_px {
+            // Uncertain low flow is free only as a thin seam inside reliable free space (a
+            // motion boundary between two far surfaces), never next to high flow and never as
+            // a wide unreliable patch.
+            let seam = !certain[i] && !high[i] && near_free[i] && !near_high[i];
+            if certain_free[i] || seam {
                 255
             } else {
                 0
@@ -86,6 +97,30 @@ pub fn free_mask(flow: &FlowField, mag: &[f64], thresh_px: f64, cfg: &FreeSpaceC
         })
         .collect();
     (mask, thresh)
+}
+
+/// Square dilation of a boolean image by `r` pixels (separable running window).
+fn dilate(m: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
+    let pass = |src: &[bool], len: usize, count: usize, at: &dyn Fn(usize, usize) -> usize| {
+        let mut out = vec![false; src.len()];
+        for line in 0..count {
+            let mut last: Option<usize> = None; // last true position on this line
+            let mut next = (0..len).find(|&p| src[at(line, p)]);
+            for p in 0..len {
+                if src[at(line, p)] {
+                    last = Some(p);
+                }
+                if next.is_some_and(|n| n < p) {
+                    next = (p..len).find(|&q| src[at(line, q)]);
+                }
+                let hit = last.is_some_and(|l| p - l <= r) || next.is_some_and(|n| n - p <= r);
+                out[at(line, p)] = hit;
+            }
+        }
+        out
+    };
+    let rows = pass(m, w, h, &|line, p| line * w + p);
+    pass(&rows, h, w, &|line, p| p * w + line)
 }
 
 /// Find the largest free region. `lateral_speed_m_s` is the camera's speed in its own x-y
@@ -268,6 +303,37 @@ mod tests {
         assert!(fs.centre.x > 0.0 && fs.centre.y < 0.0, "right of and above the optical axis");
         assert!(fs.inner_radius_px > 20.0);
         assert!(!fs.contour.is_empty());
+    }
+
+    #[test]
+    fn a_thin_uncertain_seam_between_far_surfaces_stays_free_but_not_next_to_near_ones() {
+        let cfg = Config::default_config().free_space;
+        let (w, h) = (160, 120);
+        let mut f = near_everywhere();
+        // A free rectangle with a 2-pixel uncertain seam down its middle (low flow both sides).
+        for r in 20..100 {
+            for c in 40..120 {
+                f.u[r * w + c] = 0.1;
+                if c == 79 || c == 80 {
+                    f.sigma_u[r * w + c] = 5.0;
+                }
+            }
+            // The rectangle's left rim is uncertain too, next to the near (9 px) flow.
+            f.u[r * w + 40] = 0.1;
+            f.sigma_u[r * w + 40] = 5.0;
+        }
+        let mag: Vec<f64> = (0..w * h).map(|i| f.magnitude(i) as f64).collect();
+        let (mask, _) = free_mask(&f, &mag, 1.0, &cfg);
+        assert_eq!(mask[50 * w + 79], 255, "seam between far surfaces is free");
+        assert_eq!(mask[50 * w + 40], 0, "uncertain rim next to near flow is an obstacle");
+        assert_eq!(mask[50 * w + 60], 255);
+        assert_eq!(mask[50 * w + 10], 0);
+        let strict = FreeSpaceConfig {
+            uncertain_obstacle_reach_px: 0,
+            ..cfg
+        };
+        let (mask, _) = free_mask(&f, &mag, 1.0, &strict);
+        assert_eq!(mask[50 * w + 79], 0, "reach 0: every uncertain pixel is an obstacle");
     }
 
     /// 160x120 flow of 9 px everywhere, reliable: everything is near.
