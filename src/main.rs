@@ -385,13 +385,14 @@ fn main() -> Result<()> {
             let ap = minnav::sim::autopilot::serve(&listen, cfg.vehicle.clone(), opts, cfg.sim.physics_rate_hz, duration_s)?;
             let p = ap.vehicle.position;
             println!(
-                "double: mode {} armed {} landed {} position [{:.2}, {:.2}, {:.2}] setpoints accepted {} rejected {}",
+                "double: mode {} armed {} landed {} position [{:.2}, {:.2}, {:.2}] arm requests {} setpoints accepted {} rejected {}",
                 ap.mode.name(),
                 ap.armed,
                 ap.landed(),
                 p.x,
                 p.y,
                 p.z,
+                ap.arm_requests,
                 ap.setpoints_accepted,
                 ap.setpoints_rejected
             );

@@ -197,3 +197,13 @@ fn fly_pilot_mode_change_stops_commanding() {
         "at most one heartbeat period of setpoints after the switch: {rejected}"
     );
 }
+
+#[test]
+fn fly_through_heartbeat_loss_then_reboot_never_rearms() {
+    // Control starts about 4-5 s after boot; the link drops at 7 s for 4 s (lost, then back in
+    // control), the autopilot reboots at 14 s: never armed or commanded again.
+    let (fly, dbl) = fly_with_video("reboot", 60, true, 20.0, &["--fault", "heartbeat-loss@7+4", "--fault", "reboot@14"]);
+    assert!(fly.contains("end: SIGTERM"), "{fly}");
+    assert!(dbl.contains("armed false landed true"), "rebooted on the ground: {dbl}");
+    assert!(dbl.contains("arm requests 1 "), "armed once, at the start: {dbl}");
+}

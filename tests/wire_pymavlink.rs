@@ -98,6 +98,7 @@ fn pymavlink_decodes_our_setpoints_commands_heartbeat_and_statustext() {
         Setpoint::velocity(0.0, SetpointFrame::LocalNed, Vector3::zeros(), Yaw::Angle(1.5)),
         Setpoint::acceleration(0.0, SetpointFrame::LocalNed, Vector3::new(0.0, 6.0, -1.0), Yaw::Rate(0.0)),
         Setpoint::hover(0.0),
+        Setpoint::position(0.0, SetpointFrame::LocalNed, Vector3::new(2.5, -0.5, -1.25), Yaw::Angle(0.25)),
     ];
     let mut msgs: Vec<MavMessage> = setpoints.iter().map(|s| codec::setpoint_message(s, 4321, t).unwrap()).collect();
     msgs.push(codec::companion_heartbeat());
@@ -124,7 +125,7 @@ fn pymavlink_decodes_our_setpoints_commands_heartbeat_and_statustext() {
         assert_eq!((m["_sysid"].as_u64(), m["_compid"].as_u64()), (Some(1), Some(191)));
     }
     // SET_POSITION_TARGET_LOCAL_NED (84): masks and frames ArduCopter accepts.
-    let expect = [(8, 1479), (1, 2503), (1, 1087), (1, 1479)];
+    let expect = [(8, 1479), (1, 2503), (1, 1087), (1, 1479), (1, 2552)];
     for (i, (frame, mask)) in expect.iter().enumerate() {
         let m = &d[i];
         assert_eq!(m["mavpackettype"], "SET_POSITION_TARGET_LOCAL_NED");
@@ -138,6 +139,11 @@ fn pymavlink_decodes_our_setpoints_commands_heartbeat_and_statustext() {
     assert_eq!(f(&d[0], "yaw_rate"), 0.0);
     assert_eq!(f(&d[1], "yaw"), 1.5);
     assert_eq!((f(&d[2], "afy"), f(&d[2], "afz")), (6.0, -1.0));
+    assert_eq!(
+        (f(&d[4], "x"), f(&d[4], "y"), f(&d[4], "z"), f(&d[4], "yaw")),
+        (2.5, -0.5, -1.25, 0.25)
+    );
+    let d: Vec<Value> = d[..4].iter().chain(&d[5..]).cloned().collect();
     // HEARTBEAT as an onboard controller (MAV_TYPE 18, MAV_AUTOPILOT_INVALID 8).
     assert_eq!(d[4]["mavpackettype"], "HEARTBEAT");
     assert_eq!((d[4]["type"].as_u64(), d[4]["autopilot"].as_u64()), (Some(18), Some(8)));
