@@ -498,4 +498,83 @@ mod tests {
         assert!(d.check().is_ok());
         assert_eq!(downsample_flow(&f, 1).u, f.u);
     }
+
+    /// An estimator that returns NaN flow.
+    struct NanFlow;
+
+    impl FlowEstimator for NanFlow {
+        fn name(&self) -> &'static str {
+            "nan"
+        }
+        fn needs_images(&self) -> bool {
+            true
+        }
+        fn estimate(&mut self, pair: &FramePair) -> Result<FlowField, crate::flow::FlowError> {
+            let n = pair.next.width * pair.next.height;
+            Ok(FlowField {
+                width: pair.next.width,
+                height: pair.next.height,
+                t: pair.t_next,
+                dt_s: pair.t_next - pair.t_prev,
+                u: vec![f32::NAN; n],
+                v: vec![0.0; n],
+                sigma_u: vec![0.1; n],
+                sigma_v: vec![0.1; n],
+            })
+        }
+    }
+
+    #[test]
+    fn nan_flow_never_reaches_the_pilot_and_ends_in_hover_then_land() {
+        let frames = Arc::new(Latest::new());
+        let (tx, mut rx) = tokio::sync::mpsc::channel(1);
+        let h = spawn_inference(Box::new(NanFlow), 1, frames.clone(), tx);
+        let state = VehicleState {
+            t: 0.0,
+            position_ned_m: Point3::new(0.0, 0.0, -1.2),
+            velocity_ned_m_s: nalgebra::Vector3::zeros(),
+            attitude: nalgebra::UnitQuaternion::identity(),
+        };
+        let frame = |seq: u64, t: f64| Captured {
+            seq,
+            t,
+            width: 32,
+            height: 24,
+            gray: vec![128; 32 * 24],
+            state: Some(state),
+            sim: None,
+        };
+        frames.put(0.0, frame(1, 0.0));
+        std::thread::sleep(Duration::from_millis(50));
+        frames.put(0.05, frame(2, 0.05));
+        let out = rx.blocking_recv().expect("a flow result");
+        assert!(out.flow.is_err(), "NaN flow is reported as invalid");
+        frames.close();
+        h.join().unwrap();
+
+        let cfg = Config::default_config();
+        let intr = Intrinsics::from_hfov(32, 24, cfg.camera.hfov_deg);
+        let mut ctl = Controller::new(&cfg, intr, anchor_along_heading(&cfg), 0.0);
+        let mut t = 0.0;
+        let (mut hovered, mut landed) = (None, None);
+        while t < cfg.fly.percept_timeout_s + cfg.fly.land_after_s + 1.0 {
+            ctl.on_frame(t);
+            ctl.on_flow(t, &out, Some(&state));
+            match ctl.decide(t, true, Some(&state)) {
+                Action::Hover(_) => {
+                    hovered.get_or_insert(t);
+                }
+                Action::Land(_) => {
+                    landed.get_or_insert(t);
+                }
+                Action::Send(sp) => assert!(
+                    t <= cfg.fly.percept_timeout_s + 1e-9,
+                    "navigator setpoint {sp:?} at {t} with only NaN flow"
+                ),
+                other => panic!("{other:?}"),
+            }
+            t += 0.05;
+        }
+        assert!(hovered.is_some() && landed.is_some(), "hover then LAND: {hovered:?} {landed:?}");
+    }
 }
