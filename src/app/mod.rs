@@ -73,27 +73,28 @@ pub fn downsample_flow(f: &FlowField, k: usize) -> FlowField {
     let (w, h) = (f.width / k, f.height / k);
     let n = w * h;
     let (mut u, mut v, mut su, mut sv) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
-    let inv = 1.0 / (k * k) as f32;
-    let kf = k as f32;
-    for r in 0..h {
+    // One pass over the source rows, in memory order.
+    for rr in 0..h * k {
+        let src = rr * f.width;
+        let dst = (rr / k) * w;
         for c in 0..w {
-            let (mut au, mut av, mut mu, mut mv) = (0f32, 0f32, 0f32, 0f32);
-            for rr in r * k..r * k + k {
-                let row = rr * f.width;
-                for cc in c * k..c * k + k {
-                    let i = row + cc;
-                    au += f.u[i];
-                    av += f.v[i];
-                    mu = mu.max(f.sigma_u[i]);
-                    mv = mv.max(f.sigma_v[i]);
-                }
+            let j = dst + c;
+            let s0 = src + c * k;
+            for i in s0..s0 + k {
+                u[j] += f.u[i];
+                v[j] += f.v[i];
+                su[j] = su[j].max(f.sigma_u[i]);
+                sv[j] = sv[j].max(f.sigma_v[i]);
             }
-            let j = r * w + c;
-            u[j] = au * inv / kf;
-            v[j] = av * inv / kf;
-            su[j] = mu / kf;
-            sv[j] = mv / kf;
         }
+    }
+    let mean = 1.0 / (k * k * k) as f32;
+    let kf = k as f32;
+    for j in 0..n {
+        u[j] *= mean;
+        v[j] *= mean;
+        su[j] /= kf;
+        sv[j] /= kf;
     }
     FlowField {
         width: w,
