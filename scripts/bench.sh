@@ -7,8 +7,11 @@ seeds="${1:-0..100}"
 methods="depth-baseline,minnav-oracle,minnav-oracle-no-explore,minnav-dis,minnav-dis-no-explore"
 cargo build --release
 start=$(date +%s)
+load=$(cut -d" " -f1 /proc/loadavg)
 ./target/release/minnav bench --seeds "$seeds" --methods "$methods" --json docs/bench.json --markdown /tmp/minnav-bench-table.md
 end=$(date +%s)
+# Sections after the table (renderer and flow speed, ...) are kept as they are.
+rest=$(sed -n '/^## /,$p' docs/BENCHMARKS.md 2>/dev/null || true)
 {
     echo "# Benchmarks"
     echo
@@ -20,12 +23,18 @@ end=$(date +%s)
     echo "# = minnav bench --seeds $seeds --methods $methods --json docs/bench.json"
     echo '```'
     echo
-    echo "Wall time: $((end - start)) s on $(nproc) cores ($(uname -m)). Every run is in \`docs/bench.json\`."
+    echo "Wall time: $((end - start)) s on $(nproc) cores ($(uname -m); 1-minute load average $load when it"
+    echo "started: other work on the machine slows it). Every run is in \`docs/bench.json\`."
     echo
     cat /tmp/minnav-bench-table.md
     echo
     echo "Path length increase is the mean over the scenes that both the method and the depth baseline"
     echo "completed. Compute ms/frame is this machine's wall time for flow + detector + free space (or"
     echo "the depth planner); scores use modelled latency in virtual time and do not depend on it."
-} > docs/BENCHMARKS.md
+    if [ -n "$rest" ]; then
+        echo
+        echo "$rest"
+    fi
+} > docs/BENCHMARKS.md.new
+mv docs/BENCHMARKS.md.new docs/BENCHMARKS.md
 cat docs/BENCHMARKS.md

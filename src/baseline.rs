@@ -138,19 +138,27 @@ impl DepthPlanner {
         let rs = self.cfg.safety_radius_m;
         let goal_dir = Vector3::new(self.goal.heading_rad.cos(), self.goal.heading_rad.sin(), 0.0);
         let mut best: Option<(f64, Vector3<f64>, f64)> = None;
-        for yaw_deg in (-35..=35).step_by(5) {
-            for pitch_deg in (-25..=25).step_by(5) {
-                let (yaw, pitch) = ((yaw_deg as f64).to_radians(), (pitch_deg as f64).to_radians());
+        let c = &self.cfg;
+        let steps = |span: f64| (span / c.search_step_deg).floor() as i32;
+        let (ny, np) = (steps(c.search_yaw_deg), steps(c.search_pitch_deg));
+        for iy in -ny..=ny {
+            for ip in -np..=np {
+                let yaw = (iy as f64 * c.search_step_deg).to_radians();
+                let pitch = (ip as f64 * c.search_step_deg).to_radians();
                 let hd = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), self.goal.heading_rad + yaw) * Vector3::x();
                 let d = Vector3::new(hd.x * pitch.cos(), hd.y * pitch.cos(), -pitch.sin());
                 let mut free = h;
+                let mut clearance = c.clearance_cap_m;
                 for q in &pts {
                     let rel = q - o;
                     let s = rel.dot(&d);
-                    if s <= 0.0 || s - rs > free {
+                    if s <= 0.0 || (s - rs > free && s > c.clearance_length_m) {
                         continue;
                     }
-                    let perp2 = rel.norm_squared() - s * s;
+                    let perp2 = (rel.norm_squared() - s * s).max(0.0);
+                    if s <= c.clearance_length_m {
+                        clearance = clearance.min(perp2.sqrt());
+                    }
                     if perp2 < rs * rs {
                         free = free.min((s - (rs * rs - perp2).sqrt()).max(0.0));
                     }
@@ -163,7 +171,7 @@ impl DepthPlanner {
                     0.0
                 };
                 let ang = d.dot(&goal_dir).clamp(-1.0, 1.0).acos();
-                let score = free / h - self.cfg.heading_cost_per_rad * ang - alt_pen;
+                let score = free / h + c.clearance_weight * clearance / c.clearance_cap_m - c.heading_cost_per_rad * ang - alt_pen;
                 if best.is_none_or(|b| score > b.0) {
                     best = Some((score, d, free));
                 }

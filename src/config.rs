@@ -161,6 +161,10 @@ pub struct NavigatorConfig {
     pub align_max_offset_m: f64,
     pub align_tolerance_m: f64,
     pub align_timeout_s: f64,
+    /// After a sideways alignment longer than this, look again (explore and align once more)
+    /// before flying forward: the forward camera never saw what lies just ahead of the new
+    /// position. 0 disables.
+    pub align_recheck_offset_m: f64,
     /// Heading PID on the goal direction.
     pub heading_kp_1_s: f64,
     pub heading_ki_1_s2: f64,
@@ -193,6 +197,11 @@ pub struct DodgeConfig {
     pub brake_s: f64,
     /// Keep this far from the corridor's nets, floor and ceiling when choosing the direction.
     pub boundary_margin_m: f64,
+    /// Response time of the vehicle, to predict how far its present speed carries it.
+    pub reaction_s: f64,
+    /// A direction whose image sector is more than this fraction not free (near static
+    /// things) is taken only when no other keeps the boundary margin.
+    pub max_blocked_fraction: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -202,8 +211,12 @@ pub struct SupervisorConfig {
     pub max_command_age_s: f64,
     pub max_speed_m_s: f64,
     pub max_accel_m_s2: f64,
-    /// Velocity toward a geofence face within this distance is removed.
+    /// Motion toward a geofence face within this distance, plus the stopping distance, is
+    /// removed; an acceleration-only target there brakes.
     pub geofence_margin_m: f64,
+    /// The vehicle's response time when braking (lag and jerk limit): the stopping distance is
+    /// v * this + v^2 / (2 max_accel).
+    pub brake_reaction_s: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -219,6 +232,16 @@ pub struct BaselineConfig {
     pub repulsion_gain_m2_s: f64,
     /// Cost per radian of deviation from the goal direction.
     pub heading_cost_per_rad: f64,
+    /// Directions searched: within this yaw and pitch of the goal direction, this far apart.
+    pub search_yaw_deg: f64,
+    pub search_pitch_deg: f64,
+    pub search_step_deg: f64,
+    /// Reward for clearance (distance from the straight path, over its first
+    /// `clearance_length_m`, to the nearest point), saturating at `clearance_cap_m`: among
+    /// open directions the one through the middle of a gap wins.
+    pub clearance_weight: f64,
+    pub clearance_cap_m: f64,
+    pub clearance_length_m: f64,
     /// Depth increase (moving-object test) tolerance.
     pub motion_tolerance_m: f64,
     /// Dodge when a moving object's predicted miss distance is below this.
@@ -361,6 +384,7 @@ impl Config {
         pos("navigator.align_max_offset_m", n.align_max_offset_m)?;
         pos("navigator.align_tolerance_m", n.align_tolerance_m)?;
         pos("navigator.align_timeout_s", n.align_timeout_s)?;
+        nonneg("navigator.align_recheck_offset_m", n.align_recheck_offset_m)?;
         pos("navigator.heading_kp_1_s", n.heading_kp_1_s)?;
         nonneg("navigator.heading_ki_1_s2", n.heading_ki_1_s2)?;
         nonneg("navigator.heading_kd", n.heading_kd)?;
@@ -385,11 +409,14 @@ impl Config {
         pos("dodge.duration_s", dg.duration_s)?;
         nonneg("dodge.brake_s", dg.brake_s)?;
         nonneg("dodge.boundary_margin_m", dg.boundary_margin_m)?;
+        nonneg("dodge.reaction_s", dg.reaction_s)?;
+        range("dodge.max_blocked_fraction", dg.max_blocked_fraction, 0.0, 1.0)?;
         let sv = &self.supervisor;
         pos("supervisor.max_command_age_s", sv.max_command_age_s)?;
         pos("supervisor.max_speed_m_s", sv.max_speed_m_s)?;
         pos("supervisor.max_accel_m_s2", sv.max_accel_m_s2)?;
         nonneg("supervisor.geofence_margin_m", sv.geofence_margin_m)?;
+        nonneg("supervisor.brake_reaction_s", sv.brake_reaction_s)?;
         if dg.accel_m_s2 > sv.max_accel_m_s2 {
             return Err(ConfigError::Invalid {
                 key: "dodge.accel_m_s2",
@@ -407,6 +434,12 @@ impl Config {
         pos("baseline.repulsion_distance_m", b.repulsion_distance_m)?;
         nonneg("baseline.repulsion_gain_m2_s", b.repulsion_gain_m2_s)?;
         nonneg("baseline.heading_cost_per_rad", b.heading_cost_per_rad)?;
+        range("baseline.search_yaw_deg", b.search_yaw_deg, 0.0, 89.0)?;
+        range("baseline.search_pitch_deg", b.search_pitch_deg, 0.0, 89.0)?;
+        range("baseline.search_step_deg", b.search_step_deg, 0.1, 45.0)?;
+        nonneg("baseline.clearance_weight", b.clearance_weight)?;
+        pos("baseline.clearance_cap_m", b.clearance_cap_m)?;
+        pos("baseline.clearance_length_m", b.clearance_length_m)?;
         pos("baseline.motion_tolerance_m", b.motion_tolerance_m)?;
         pos("baseline.dodge_miss_distance_m", b.dodge_miss_distance_m)?;
         pos("baseline.dodge_time_to_contact_s", b.dodge_time_to_contact_s)?;

@@ -6,6 +6,7 @@ use super::setpoint::{Setpoint, SetpointFrame, Yaw};
 use super::{Geofence, VehicleState};
 use crate::config::DodgeConfig;
 use crate::perception::detector::Threat;
+use crate::perception::free_space::{sector_of, SECTORS};
 use nalgebra::{Vector2, Vector3};
 
 /// Unit dodge direction in the image plane (camera x right, y down) for an obstacle at image
@@ -58,7 +59,14 @@ impl DodgePlanner {
     /// Turn an image-plane direction into NED for the current attitude; if the manoeuvre would
     /// end too near the geofence, the nearest rotation of it (45, 90, ... degrees in the image
     /// plane) that does not. Reversing, toward the obstacle's side, comes last.
-    pub fn plan_ned(&self, dir_img: Vector2<f64>, motion: &Vector2<f64>, state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
+    pub fn plan_ned(
+        &self,
+        dir_img: Vector2<f64>,
+        motion: &Vector2<f64>,
+        state: &VehicleState,
+        fence: &Geofence,
+        blocked: Option<&[f64; SECTORS]>,
+    ) -> Vector3<f64> {
         let rot = state.pose().rot_world_from_camera();
         // Rotations of the preferred direction, the side that moves against the obstacle's
         // motion (toward where it came from) before the side that moves with it.
@@ -71,28 +79,45 @@ impl DodgePlanner {
         } else {
             -1.0
         };
-        let candidates: Vec<Vector3<f64>> = [0.0f64, 45.0, 90.0, 135.0, -45.0, -90.0, -135.0, 180.0]
+        let dirs: Vec<Vector2<f64>> = [0.0f64, 45.0, 90.0, 135.0, -45.0, -90.0, -135.0, 180.0]
             .iter()
             .map(|deg| {
-                let d = if *deg == 180.0 || *deg == 0.0 {
+                if *deg == 180.0 || *deg == 0.0 {
                     turn(*deg)
                 } else {
                     turn(deg * against)
-                };
-                (rot * Vector3::new(d.x, d.y, 0.0)).normalize()
+                }
             })
             .collect();
-        self.choose_ned(&candidates, state, fence)
+        let candidates: Vec<Vector3<f64>> = dirs.iter().map(|d| (rot * Vector3::new(d.x, d.y, 0.0)).normalize()).collect();
+        // Directions whose part of the image is full of near (static) things come last.
+        let open: Vec<bool> = dirs
+            .iter()
+            .map(|d| blocked.is_none_or(|b| b[sector_of(d.x, d.y)] <= self.cfg.max_blocked_fraction))
+            .collect();
+        self.choose(&candidates, &open, state, fence)
     }
 
     /// The first of `candidates` (in preference order, NED unit vectors) whose manoeuvre ends at
     /// least `boundary_margin_m` inside the geofence; if none does, the one ending deepest inside.
     pub fn choose_ned(&self, candidates: &[Vector3<f64>], state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
-        let t = self.cfg.duration_s + self.cfg.brake_s;
+        self.choose(candidates, &vec![true; candidates.len()], state, fence)
+    }
+
+    /// [`Self::choose_ned`], preferring candidates marked `open` among those that keep the
+    /// margin.
+    fn choose(&self, candidates: &[Vector3<f64>], open: &[bool], state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
         // Push at constant acceleration, then brake roughly linearly to rest.
         let reach = 0.5 * self.cfg.accel_m_s2 * self.cfg.duration_s * (self.cfg.duration_s + self.cfg.brake_s);
-        let margin = |v: &Vector3<f64>| fence.margin(&(state.position_ned_m + state.velocity_ned_m_s * t * 0.5 + v * reach));
-        if let Some(c) = candidates.iter().find(|c| margin(c) >= self.cfg.boundary_margin_m) {
+        // Where the present speed carries the vehicle while it reacts and then reverses.
+        let speed = state.velocity_ned_m_s.norm();
+        let carry = state.velocity_ned_m_s * (self.cfg.reaction_s + speed / (2.0 * self.cfg.accel_m_s2));
+        let margin = |v: &Vector3<f64>| fence.margin(&(state.position_ned_m + carry + v * reach));
+        let keeps = |c: &Vector3<f64>| margin(c) >= self.cfg.boundary_margin_m;
+        if let Some((c, _)) = candidates.iter().zip(open).find(|(c, o)| **o && keeps(c)) {
+            return *c;
+        }
+        if let Some(c) = candidates.iter().find(|c| keeps(c)) {
             return *c;
         }
         *candidates
@@ -102,7 +127,8 @@ impl DodgePlanner {
     }
 
     /// A new threat starts (or restarts) a manoeuvre.
-    pub fn on_threat(&mut self, now: f64, threat: &Threat, state: &VehicleState, fence: &Geofence) {
+    /// `blocked`: the newest fraction of each image sector that is not free, if known.
+    pub fn on_threat(&mut self, now: f64, threat: &Threat, state: &VehicleState, fence: &Geofence, blocked: Option<&[f64; SECTORS]>) {
         if let Some(m) = self.active {
             if now - m.start < self.cfg.duration_s {
                 return; // already pushing
@@ -113,6 +139,7 @@ impl DodgePlanner {
             &threat.image_velocity,
             state,
             fence,
+            blocked,
         );
         self.start_ned(now, d);
     }
@@ -156,5 +183,34 @@ mod tests {
         // Obstacle moving down on the left: move right.
         let d = image_direction(&Vector2::new(-0.2, 0.0), &Vector2::new(0.0, 1.0));
         assert!(d.x > 0.99);
+    }
+
+    #[test]
+    fn keeps_out_of_image_directions_full_of_near_things() {
+        use crate::config::Config;
+        use nalgebra::{Point3, UnitQuaternion};
+        let planner = DodgePlanner::new(Config::default_config().dodge);
+        let state = VehicleState {
+            t: 0.0,
+            position_ned_m: Point3::new(5.0, 0.0, -1.5),
+            velocity_ned_m_s: Vector3::zeros(),
+            attitude: UnitQuaternion::identity(),
+        };
+        let fence = Geofence {
+            min: Point3::new(-10.0, -10.0, -10.0),
+            max: Point3::new(10.0, 10.0, 10.0),
+        };
+        let right = Vector2::new(1.0, 0.0);
+        let motion = Vector2::new(0.0, 1.0);
+        // Nothing known: straight to the right of the image, east for a north-facing camera.
+        let d = planner.plan_ned(right, &motion, &state, &fence, None);
+        assert!(d.y > 0.99, "{d:?}");
+        // The right of the image is full of near things: the nearest rotation that is not.
+        let mut blocked = [0.0; SECTORS];
+        blocked[sector_of(1.0, 0.0)] = 0.9;
+        let d = planner.plan_ned(right, &motion, &state, &fence, Some(&blocked));
+        assert!(d.y > 0.5 && d.y < 0.8 && d.z.abs() > 0.5, "45 degrees off: {d:?}");
+        let d2 = planner.plan_ned(right, &motion, &state, &fence, Some(&[0.9; SECTORS]));
+        assert!(d2.y > 0.99, "all blocked: the preferred direction after all: {d2:?}");
     }
 }

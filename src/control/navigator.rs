@@ -70,6 +70,9 @@ pub struct Navigator {
     kept: Option<FreeSpace>,
     /// Depth of what framed the free region the last alignment aimed at.
     frame_depth_m: Option<f64>,
+    /// The last alignment was long: look again before forward (never twice running).
+    recheck: bool,
+    rechecked: bool,
     integral: f64,
     last_err: Option<(f64, f64)>,
     /// Completed iterations (explore/align/forward cycles).
@@ -91,6 +94,8 @@ impl Navigator {
             sign: [1.0, 1.0],
             kept: None,
             frame_depth_m: None,
+            recheck: false,
+            rechecked: false,
             integral: 0.0,
             last_err: None,
             iterations: 0,
@@ -174,7 +179,13 @@ impl Navigator {
                     if (err.abs() < c.heading_tolerance_deg.to_radians() && settled) || now - since > TURN_TIMEOUT_S {
                         self.phase = match self.phase {
                             Phase::Face { .. } => Phase::Settle { since: now },
+                            _ if self.recheck => {
+                                tracing::debug!(t = now, y = state.position_ned_m.y, h = state.altitude_m(), "recheck");
+                                self.rechecked = true;
+                                Phase::Settle { since: now }
+                            }
                             _ => {
+                                self.rechecked = false;
                                 let duration_s = self.forward_distance_m() / c.forward_speed_m_s;
                                 tracing::debug!(t = now, y = state.position_ned_m.y, h = state.altitude_m(), duration_s, yaw_deg = state.yaw().to_degrees(), v = ?state.velocity_ned_m_s, "forward");
                                 Phase::Forward { since: now, duration_s }
@@ -238,6 +249,7 @@ impl Navigator {
         // Stay inside the altitude band.
         let alt = state.altitude_m() - d.z;
         d.z -= (c.min_altitude_m - alt).max(0.0) - (alt - c.max_altitude_m).max(0.0);
+        self.recheck = self.explore && c.align_recheck_offset_m > 0.0 && d.y.hypot(d.z) > c.align_recheck_offset_m && !self.rechecked;
         let yaw = state.yaw();
         let target = state.position_ned_m.coords + heading_to_ned(&d, yaw);
         Phase::Align {
@@ -397,6 +409,24 @@ mod tests {
                 "depth {depth:?}: forward {got} m, expected {expected} m"
             );
         }
+    }
+
+    #[test]
+    fn a_long_sideways_alignment_looks_again_before_flying_forward() {
+        let cfg = Config::default_config().navigator;
+        let mut nav = Navigator::new(cfg, goal(), true, 0.0);
+        let mut t = 0.0;
+        let mut seen = Vec::new();
+        while t < 12.0 && nav.iterations < 1 {
+            // Free space far to the right: a 0.8 m move, longer than the recheck offset.
+            nav.step(t, &state(t, 0.0), Some(&free_at(t, 0.8, 0.0)));
+            let name = nav.phase().name();
+            if seen.last() != Some(&name) {
+                seen.push(name);
+            }
+            t += 0.02;
+        }
+        assert_eq!(&seen[..5], &["explore", "align", "explore", "align", "forward"][..], "{seen:?}");
     }
 
     #[test]

@@ -23,6 +23,10 @@ pub struct Percept {
     pub t: f64,
     pub free: Option<FreeSpace>,
     pub threat: Option<Threat>,
+    /// Fraction of each image sector that is not free (see [`free_space::blocked_sectors`]):
+    /// the dodge keeps out of directions full of near things.
+    #[serde(default)]
+    pub blocked_sectors: Option<[f64; free_space::SECTORS]>,
 }
 
 /// What decides the non-reflex motion.
@@ -41,6 +45,8 @@ pub struct Pilot {
     supervisor: Supervisor,
     /// Newest free space not yet handed to the navigator.
     free: Option<FreeSpace>,
+    /// Newest per-sector nearness.
+    blocked_sectors: Option<[f64; free_space::SECTORS]>,
 }
 
 impl Pilot {
@@ -66,16 +72,23 @@ impl Pilot {
             dodge: DodgePlanner::new(cfg.dodge.clone()),
             supervisor: Supervisor::new(cfg.supervisor.clone(), fence),
             free: None,
+            blocked_sectors: None,
         }
     }
 
     /// Perception on one flow field: the detector (which needs every field, two running) and
     /// free space. `ego` is the camera motion over the interval the flow spans.
     pub fn perceive(&mut self, flow: &FlowField, intrinsics: &Intrinsics, ego: &EgoMotion) -> Percept {
+        let threat = self.detector.update(flow, intrinsics, ego);
+        let (free, blocked_sectors) = match free_space::analyse(flow, intrinsics, ego, &self.free_cfg) {
+            Ok((f, s)) => (f, Some(s)),
+            Err(_) => (None, None),
+        };
         Percept {
             t: flow.t,
-            threat: self.detector.update(flow, intrinsics, ego),
-            free: free_space::find(flow, intrinsics, ego, &self.free_cfg).ok().flatten(),
+            free,
+            threat,
+            blocked_sectors,
         }
     }
 
@@ -88,9 +101,13 @@ impl Pilot {
     /// Apply a percept that has arrived at `now`. Returns true when it started a dodge.
     pub fn on_percept(&mut self, now: f64, percept: &Percept, state: &VehicleState) -> bool {
         let mut dodged = false;
+        if percept.blocked_sectors.is_some() {
+            self.blocked_sectors = percept.blocked_sectors;
+        }
         if let Some(th) = &percept.threat {
             let before = self.dodge.count;
-            self.dodge.on_threat(now, th, state, self.supervisor.fence());
+            self.dodge
+                .on_threat(now, th, state, self.supervisor.fence(), self.blocked_sectors.as_ref());
             dodged = self.dodge.count > before;
             if dodged {
                 tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, motion = ?th.image_velocity, dir = ?self.dodge.active(), "dodge");
@@ -199,6 +216,7 @@ mod tests {
             t: 0.05,
             free: None,
             threat: Some(threat),
+            blocked_sectors: None,
         };
         assert!(p.on_percept(0.1, &percept, &state(0.1)));
         let d = p.step(0.1, &state(0.1));

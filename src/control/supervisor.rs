@@ -70,8 +70,10 @@ impl Supervisor {
         Ok(())
     }
 
-    /// Remove motion toward any geofence face the vehicle is within the margin of; clamp
-    /// position targets inside the fence.
+    /// Remove motion toward any geofence face the vehicle is within the margin (plus its
+    /// stopping distance at the acceleration limit) of; an acceleration target there brakes
+    /// whatever speed is carrying the vehicle toward the face (an acceleration-only target
+    /// would otherwise keep it). Position targets are clamped inside the fence.
     fn fence_setpoint(&self, mut sp: Setpoint, state: &VehicleState) -> (Setpoint, bool) {
         let yaw = state.yaw();
         let to_ned = |v: Vector3<f64>| match sp.frame {
@@ -79,20 +81,41 @@ impl Supervisor {
             SetpointFrame::BodyNed => heading_to_ned(&v, yaw),
         };
         let p = state.position_ned_m;
+        let vel_now = state.velocity_ned_m_s;
         let m = self.cfg.geofence_margin_m;
+        let a_max = self.cfg.max_accel_m_s2;
+        // Per axis: +1 / -1 when the vehicle must not move further toward the max / min face.
+        let mut toward = [0.0f64; 3];
+        for i in 0..3 {
+            let stop = vel_now[i].abs() * self.cfg.brake_reaction_s + vel_now[i].powi(2) / (2.0 * a_max);
+            if self.fence.max[i] - p[i] < m + if vel_now[i] > 0.0 { stop } else { 0.0 } {
+                toward[i] = 1.0;
+            } else if p[i] - self.fence.min[i] < m + if vel_now[i] < 0.0 { stop } else { 0.0 } {
+                toward[i] = -1.0;
+            }
+        }
         let mut fenced = false;
-        let mut clip = |v: Vector3<f64>| {
+        let mut clip = |v: Vector3<f64>, brake: bool| {
             let mut out = v;
             for i in 0..3 {
-                if (p[i] - self.fence.min[i] < m && out[i] < 0.0) || (self.fence.max[i] - p[i] < m && out[i] > 0.0) {
+                let s = toward[i];
+                if s == 0.0 {
+                    continue;
+                }
+                if out[i] * s > 0.0 {
                     out[i] = 0.0;
+                    fenced = true;
+                }
+                if brake && vel_now[i] * s > 0.0 {
+                    out[i] = -s * a_max;
                     fenced = true;
                 }
             }
             out
         };
-        let vel = sp.velocity_m_s.map(|v| clip(to_ned(v)));
-        let acc = sp.accel_m_s2.map(|a| clip(to_ned(a)));
+        let accel_only = sp.velocity_m_s.is_none() && sp.position_m.is_none();
+        let vel = sp.velocity_m_s.map(|v| clip(to_ned(v), false));
+        let acc = sp.accel_m_s2.map(|a| clip(to_ned(a), accel_only));
         let pos = sp.position_m.map(|q| {
             let q = if sp.frame == SetpointFrame::BodyNed {
                 p.coords + heading_to_ned(&q, yaw)
@@ -218,5 +241,25 @@ mod tests {
         // Moving away from it is allowed.
         let d = s.arbitrate(1.0, &state(1.8), Some(vel(1.0, Vector3::new(0.0, -1.0, 0.0))), None);
         assert!(!d.fenced);
+    }
+
+    #[test]
+    fn an_acceleration_dodge_brakes_speed_carrying_the_vehicle_into_the_net() {
+        let s = sup();
+        // 1.2 m from the right net at 2 m/s toward it: stopping takes 0.2 m at 10 m/s^2 plus
+        // 0.4 m during the 0.2 s reaction, so with the 0.35 m margin it may still go on...
+        let mut st = state(0.8);
+        st.velocity_ned_m_s = Vector3::new(0.0, 2.0, 0.0);
+        let a = Setpoint::acceleration(1.0, SetpointFrame::LocalNed, Vector3::new(0.0, 0.0, -5.0), Yaw::Rate(0.0));
+        let d = s.arbitrate(1.0, &st, None, Some(a));
+        assert!(!d.fenced);
+        // ...but 0.6 m from it, a zero sideways acceleration (which would keep the speed) becomes
+        // full braking; the vertical push stays.
+        st.position_ned_m.y = 1.4;
+        let d = s.arbitrate(1.0, &st, None, Some(a));
+        assert!(d.fenced);
+        let acc = d.setpoint.accel_m_s2.unwrap();
+        assert!(acc.y <= -Config::default_config().supervisor.max_accel_m_s2 + 1e-9, "{acc:?}");
+        assert_eq!(acc.z, -5.0);
     }
 }

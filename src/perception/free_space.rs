@@ -123,13 +123,68 @@ fn dilate(m: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
     pass(&rows, h, w, &|line, p| p * w + line)
 }
 
+/// Image sectors, by direction from the image centre: sector `i` covers directions (x right,
+/// y down) from -180 + 45 i to -135 + 45 i degrees.
+pub const SECTORS: usize = 8;
+
+/// The sector an image-plane direction points into.
+pub fn sector_of(dx: f64, dy: f64) -> usize {
+    let a = dy.atan2(dx) + std::f64::consts::PI;
+    ((a / (2.0 * std::f64::consts::PI / SECTORS as f64)) as usize).min(SECTORS - 1)
+}
+
+/// Fraction of each sector (outside a small central disc) that is not free: how much near
+/// stuff lies in each direction.
+pub fn blocked_sectors(mask: &[u8], w: usize, h: usize) -> [f64; SECTORS] {
+    let (cx, cy) = (w as f64 / 2.0, h as f64 / 2.0);
+    let r0 = 0.1 * w as f64;
+    let mut n = [0usize; SECTORS];
+    let mut blocked = [0usize; SECTORS];
+    for r in 0..h {
+        for c in 0..w {
+            let (dx, dy) = (c as f64 + 0.5 - cx, r as f64 + 0.5 - cy);
+            if dx.hypot(dy) < r0 {
+                continue;
+            }
+            let s = sector_of(dx, dy);
+            n[s] += 1;
+            blocked[s] += usize::from(mask[r * w + c] == 0);
+        }
+    }
+    std::array::from_fn(|i| blocked[i] as f64 / n[i].max(1) as f64)
+}
+
 /// Find the largest free region. `lateral_speed_m_s` is the camera's speed in its own x-y
 /// plane during the frame interval (from telemetry).
 pub fn find(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &FreeSpaceConfig) -> Result<Option<FreeSpace>, FreeSpaceError> {
+    analyse(flow, k, ego, cfg).map(|(f, _)| f)
+}
+
+/// [`find`], and the fraction of each image sector that is not free ([`blocked_sectors`]).
+pub fn analyse(
+    flow: &FlowField,
+    k: &Intrinsics,
+    ego: &EgoMotion,
+    cfg: &FreeSpaceConfig,
+) -> Result<(Option<FreeSpace>, [f64; SECTORS]), FreeSpaceError> {
     let mag = derotated_magnitude(flow, k, ego, cfg.derotate);
     let (mask, thresh) = free_mask(flow, &mag, threshold_px(k, ego.lateral_speed_m_s(), flow.dt_s, cfg), cfg);
+    let sectors = blocked_sectors(&mask, flow.width, flow.height);
+    Ok((region(flow, k, ego, cfg, &mask, &mag, thresh)?, sectors))
+}
+
+/// The largest free region of `mask`, its target and the depth of what frames it.
+fn region(
+    flow: &FlowField,
+    k: &Intrinsics,
+    ego: &EgoMotion,
+    cfg: &FreeSpaceConfig,
+    mask: &[u8],
+    mag: &[f64],
+    thresh: f64,
+) -> Result<Option<FreeSpace>, FreeSpaceError> {
     let (w, h) = (flow.width as i32, flow.height as i32);
-    let m = Mat::new_rows_cols_with_data(h, w, &mask)?;
+    let m = Mat::new_rows_cols_with_data(h, w, mask)?;
     // Remove speckle: open with a 3x3 kernel.
     let kernel = imgproc::get_structuring_element(imgproc::MORPH_RECT, opencv::core::Size::new(3, 3), Point::new(-1, -1))?;
     let mut opened = Mat::default();
