@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Runs the benchmark suite and writes docs/BENCHMARKS.md (table, command, wall time) and
-# docs/bench.json (every run). Usage: scripts/bench.sh [SEEDS] (default 0..100).
+# docs/bench.json (every run). Usage: [METHODS=a,b,...] scripts/bench.sh [SEEDS] (default: every
+# method, seeds 0..100).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seeds="${1:-0..100}"
-methods="depth-baseline,minnav-oracle,minnav-oracle-no-explore,minnav-dis,minnav-dis-no-explore"
+methods="${METHODS:-depth-baseline,minnav-oracle,minnav-oracle-no-explore,minnav-dis,minnav-dis-no-explore}"
 cargo build --release
 start=$(date +%s)
 load=$(cut -d" " -f1 /proc/loadavg)
@@ -19,7 +20,7 @@ rest=$(sed -n '/^## /,$p' docs/BENCHMARKS.md 2>/dev/null || true)
     echo "random order), perception rendered at $(grep -E '^render_width_px' config/default.toml | grep -oE '[0-9]+')x$(grep -E '^render_height_px' config/default.toml | grep -oE '[0-9]+') px. Produced by:"
     echo
     echo '```sh'
-    echo "scripts/bench.sh $seeds"
+    if [ -n "${METHODS:-}" ]; then echo "METHODS=$methods scripts/bench.sh $seeds"; else echo "scripts/bench.sh $seeds"; fi
     echo "# = minnav bench --seeds $seeds --methods $methods --json docs/bench.json"
     echo '```'
     echo
