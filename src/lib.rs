@@ -10,6 +10,7 @@
 //! - [`baseline`]: the metric-depth reference planner.
 //! - [`sim`]: scenarios, scene, renderer, vehicle, closed-loop runner, plots.
 //! - [`bench`]: the benchmark suite over seeds and methods.
+//! - [`record`]: MCAP flight recorder (Foxglove schemas), reader and `replay --info`.
 //!
 //! Perception, control and the simulator core are pure: inputs and `now` in, outputs out.
 
@@ -20,4 +21,5 @@ pub mod control;
 pub mod flow;
 pub mod geometry;
 pub mod perception;
+pub mod record;
 pub mod sim;

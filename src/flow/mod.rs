@@ -8,7 +8,7 @@ use crate::sim::render::TrueFlow;
 
 /// Dense flow from frame `t_prev` to frame `t`, pixels over that interval, with one-sigma
 /// uncertainty per component (pixels).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct FlowField {
     pub width: usize,
     pub height: usize,
