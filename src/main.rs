@@ -5,8 +5,10 @@ use clap::{Parser, Subcommand};
 use minnav::bench;
 use minnav::config::Config;
 use minnav::flow::FlowKind;
-use minnav::sim::runner::{run, Method};
+use minnav::record::writer::{Compression, ImageFormat, RecordOptions, Recorder};
+use minnav::sim::runner::{run_recorded, Method};
 use minnav::sim::scenario::Scenario;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -58,6 +60,62 @@ enum Cmd {
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
+        /// Record the flight to this MCAP file (camera, flow, percepts, decisions, setpoints,
+        /// vehicle pose; config in its metadata). Open it in Foxglove, or `minnav replay` it.
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<PathBuf>,
+        /// How --record stores camera frames: png (lossless), jpeg (smallest) or raw.
+        #[arg(long, value_enum, default_value_t = ImageFormat::Png, requires = "record")]
+        image_format: ImageFormat,
+    },
+    /// Replay a recording through the same core and compare its decisions with the recorded
+    /// ones (exit status 1 if any differs), or summarise it with --info.
+    ///
+    /// Replay feeds the recorded perception inputs (exact flow fields), percept arrival times
+    /// and vehicle states to the core in recorded order, as fast as it runs. Without --config
+    /// the recorded config is used; with --config, the first decision that differs is shown.
+    Replay {
+        /// The recording (from `minnav sim --record`).
+        #[arg(value_name = "FILE.mcap")]
+        file: PathBuf,
+        /// Only summarise: channels, message counts, rates, duration, metadata, completeness.
+        #[arg(long)]
+        info: bool,
+        /// Write the replayed flight (recorded inputs, new percepts and decisions) here.
+        #[arg(long, value_name = "NEW.mcap", conflicts_with = "info")]
+        out: Option<PathBuf>,
+        /// Print the summary or the replay report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Measure the recorder under a flight's load in real time: synthetic camera frames at
+    /// --fps, telemetry at --control-hz, perception inputs at --perception-hz. Reports dropped
+    /// frames, telemetry read back from the file, and bytes per minute.
+    BenchRecord {
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 640)]
+        width: usize,
+        #[arg(long, default_value_t = 480)]
+        height: usize,
+        #[arg(long, default_value_t = 30.0)]
+        fps: f64,
+        /// Control steps per second (each: vehicle state, decision, setpoint, MAVLink in/out).
+        #[arg(long, default_value_t = 120.0)]
+        control_hz: f64,
+        /// Perception inputs per second (flow field at the simulator's render size).
+        #[arg(long, default_value_t = 20.0)]
+        perception_hz: f64,
+        #[arg(long, value_enum, default_value_t = ImageFormat::Png)]
+        image_format: ImageFormat,
+        #[arg(long, value_enum, default_value_t = Compression::Zstd)]
+        compression: Compression,
+        /// The recording written (kept, so its size can be checked).
+        #[arg(long, default_value = "bench-record.mcap")]
+        out: PathBuf,
+        /// Push everything as fast as possible instead of at the real rates (overload test).
+        #[arg(long)]
+        unpaced: bool,
     },
     /// Run the benchmark suite: every method on every seed; markdown table and JSON report.
     Bench {
@@ -122,6 +180,8 @@ fn main() -> Result<()> {
             plot,
             frames,
             json,
+            record,
+            image_format,
         } => {
             let sc = match scenario {
                 Some(p) => Scenario::load(&p)?,
@@ -135,14 +195,37 @@ fn main() -> Result<()> {
                     explore: !no_explore,
                 }
             };
+            let recorder = match &record {
+                Some(p) => {
+                    let flow_name = match method {
+                        Method::MinNav { flow, .. } => format!("{flow:?}").to_lowercase(),
+                        Method::DepthBaseline => "none (depth baseline)".into(),
+                    };
+                    let mut meta = minnav::record::flight_metadata(&cfg, &std::env::args().collect::<Vec<_>>().join(" "), &flow_name, None);
+                    meta.insert("scenario".into(), sc.to_toml());
+                    meta.insert("method".into(), method.name());
+                    let opts = RecordOptions {
+                        image_format,
+                        ..RecordOptions::default()
+                    };
+                    Some(Recorder::create(p, opts, meta)?)
+                }
+                None => None,
+            };
+            let handle = recorder.as_ref().map(|r| r.handle());
             let res = if let Some(dir) = frames {
                 std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
                 let mut writer = minnav::sim::frames::FrameWriter::new(dir);
-                let r = run(&sc, &cfg, method, Some(&mut |f, fl, fs, th| writer.write(f, fl, fs, th)));
+                let r = run_recorded(&sc, &cfg, method, Some(&mut |f, fl, fs, th| writer.write(f, fl, fs, th)), handle.as_ref());
                 writer.finish()?;
                 r
             } else {
-                run(&sc, &cfg, method, None)
+                run_recorded(&sc, &cfg, method, None, handle.as_ref())
+            };
+            drop(handle);
+            let rec_stats = match recorder {
+                Some(r) => Some(r.finish()?),
+                None => None,
             };
             std::fs::write(&plot, minnav::sim::plot::svg(&sc, &[&res])).with_context(|| format!("writing {}", plot.display()))?;
             if json {
@@ -162,7 +245,122 @@ fn main() -> Result<()> {
                 println!("min clearance: {:.3} m", res.min_clearance_m);
                 println!("dodges: {}, iterations: {}, frames: {}", res.dodges, res.iterations, res.frames);
                 println!("plot: {}", plot.display());
+                if let (Some(p), Some(st)) = (&record, &rec_stats) {
+                    println!(
+                        "recording: {} ({} bytes, {} messages, {} camera frames dropped)",
+                        p.display(),
+                        st.bytes,
+                        st.total_messages(),
+                        st.frames_dropped
+                    );
+                }
             }
+        }
+        Cmd::Replay { file, info, out, json } => {
+            let rec = minnav::record::Recording::open(&file)?;
+            if info {
+                let i = minnav::record::reader::info(&rec)?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&i)?);
+                } else {
+                    print!("{i}");
+                }
+                return Ok(());
+            }
+            let cfg = match &cli.config {
+                Some(_) => cfg,
+                None => minnav::record::replay::recorded_config(&rec)?,
+            };
+            let writer = match &out {
+                Some(p) => {
+                    // The recorded `minnav` metadata, with this replay's command and config.
+                    let (_, meta) = minnav::record::replay::setup(&rec)?;
+                    let image_format = minnav::record::replay::image_format(&rec)?;
+                    let mut m: BTreeMap<String, String> = meta.get("minnav").cloned().unwrap_or_default();
+                    let config = toml::to_string(&cfg)?;
+                    m.insert("replay_of".into(), file.display().to_string());
+                    m.insert("command".into(), std::env::args().collect::<Vec<_>>().join(" "));
+                    m.insert("config_sha256".into(), minnav::record::sha256_hex(config.as_bytes()));
+                    m.insert("config".into(), config);
+                    let w = Recorder::create(
+                        p,
+                        RecordOptions {
+                            image_format,
+                            ..RecordOptions::default()
+                        },
+                        m,
+                    )?;
+                    Some(w)
+                }
+                None => None,
+            };
+            let t0 = std::time::Instant::now();
+            let handle = writer.as_ref().map(|w| w.handle());
+            let report = minnav::record::replay::replay(&rec, &cfg, handle.as_ref())?;
+            drop(handle);
+            let wall = t0.elapsed().as_secs_f64();
+            if let Some(w) = writer {
+                w.finish()?;
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!("replayed {}: {:.2} s of flight in {:.2} s ({:.0}x real time)", file.display(), report.recorded_s, wall, report.recorded_s / wall.max(1e-9));
+                println!("config: {}", if report.same_config { "as recorded" } else { "differs from the recorded one" });
+                println!(
+                    "perception inputs: {}, percepts: {} ({} differ), decisions: {} ({} differ)",
+                    report.perception_inputs, report.percepts, report.percepts_differing, report.decisions, report.decisions_differing
+                );
+                if let Some(t) = &report.truncated {
+                    println!("recording cut off at byte offset {}: {}; replayed up to the cut", t.offset, t.what);
+                }
+                match &report.first_difference {
+                    None => println!("identical: every decision matches the recording"),
+                    Some(d) => {
+                        println!("first difference: {} #{} at t = {:.4} s (record at byte offset {})", d.topic, d.index, d.t, d.offset);
+                        println!("  recorded: {}", d.recorded);
+                        println!("  replayed: {}", d.replayed);
+                    }
+                }
+                if let Some(p) = &out {
+                    println!("replayed flight written to {}", p.display());
+                }
+            }
+            if !report.identical() {
+                std::process::exit(1);
+            }
+        }
+        Cmd::BenchRecord {
+            seconds,
+            width,
+            height,
+            fps,
+            control_hz,
+            perception_hz,
+            image_format,
+            compression,
+            out,
+            unpaced,
+        } => {
+            let o = minnav::record::bench::BenchRecordOptions {
+                seconds,
+                width,
+                height,
+                fps,
+                control_hz,
+                perception_hz,
+                flow_width: cfg.sim.render_width_px,
+                flow_height: cfg.sim.render_height_px,
+                out,
+                record: RecordOptions {
+                    image_format,
+                    compression,
+                    ..RecordOptions::default()
+                },
+                unpaced,
+            };
+            let report = minnav::record::bench::run(&o)?;
+            print!("{report}");
         }
         Cmd::Bench {
             seeds,

@@ -5,6 +5,8 @@
 //!   a writer thread encodes and writes them off the control path. Its queue is bounded for
 //!   camera frames only: under overload frames are dropped and counted, never telemetry,
 //!   setpoints or perception inputs.
+//! - [`replay`]: recorded perception inputs and vehicle states through the same core
+//!   ([`crate::control::pilot::Pilot`]), decisions compared with the recorded ones.
 //! - [`schema`]: Foxglove message types and their JSON Schemas (JSON message encoding).
 //! - [`reader`]: a record-by-record MCAP reader that reports the byte offset of anything it
 //!   cannot read and treats a file cut off mid-write as complete up to its last whole chunk.
@@ -15,9 +17,10 @@
 //! | topic | schema | encoding | dropped under overload |
 //! |---|---|---|---|
 //! | `/camera/image` | `foxglove.CompressedImage` (png, jpeg) or `foxglove.RawImage` | json | yes |
-//! | `/flow/image` | `foxglove.RawImage` rgb8 (direction = hue, magnitude = brightness, downsampled) | json | yes |
-//! | `/flow/uncertainty` | `foxglove.RawImage` mono8 (sigma, 0..4 px -> 0..255, downsampled) | json | yes |
+//! | `/flow/image` | `foxglove.RawImage` rgb8 (direction = hue, magnitude = brightness, downsampled) | json | no (derived from the input) |
+//! | `/flow/uncertainty` | `foxglove.RawImage` mono8 (sigma, 0..4 px -> 0..255, downsampled) | json | no (derived from the input) |
 //! | `/perception/input` | none: [`flow_input`] binary | `minnav.flow_input.v1` | no |
+//! | `/perception/flow_failed` | `minnav.FlowFailed` (the estimator gave no valid flow for a frame) | json | no |
 //! | `/perception/annotations` | `foxglove.ImageAnnotations` (free-space contour and centre, threat box) | json | no |
 //! | `/perception/percept` | `minnav.Percept` | json | no |
 //! | `/control/navigator` | `minnav.Navigator` | json | no |
@@ -36,8 +39,10 @@
 //! - Power loss: what the operating system had not yet written is lost; the file stays
 //!   readable up to the last chunk that reached the disk.
 
+pub mod bench;
 pub mod flow_input;
 pub mod reader;
+pub mod replay;
 pub mod schema;
 pub mod writer;
 
@@ -51,6 +56,7 @@ pub enum Topic {
     FlowImage,
     FlowUncertainty,
     PerceptionInput,
+    FlowFailed,
     Annotations,
     Percept,
     Navigator,
@@ -66,11 +72,12 @@ pub enum Topic {
 }
 
 impl Topic {
-    pub const ALL: [Topic; 16] = [
+    pub const ALL: [Topic; 17] = [
         Topic::CameraImage,
         Topic::FlowImage,
         Topic::FlowUncertainty,
         Topic::PerceptionInput,
+        Topic::FlowFailed,
         Topic::Annotations,
         Topic::Percept,
         Topic::Navigator,
@@ -91,6 +98,7 @@ impl Topic {
             Topic::FlowImage => "/flow/image",
             Topic::FlowUncertainty => "/flow/uncertainty",
             Topic::PerceptionInput => "/perception/input",
+            Topic::FlowFailed => "/perception/flow_failed",
             Topic::Annotations => "/perception/annotations",
             Topic::Percept => "/perception/percept",
             Topic::Navigator => "/control/navigator",
@@ -121,6 +129,7 @@ impl Topic {
             Topic::FlowImage | Topic::FlowUncertainty => "foxglove.RawImage",
             Topic::PerceptionInput | Topic::MavlinkInRaw | Topic::MavlinkOutRaw => return None,
             Topic::Annotations => "foxglove.ImageAnnotations",
+            Topic::FlowFailed => "minnav.FlowFailed",
             Topic::Percept => "minnav.Percept",
             Topic::Navigator => "minnav.Navigator",
             Topic::Decision => "minnav.Decision",
@@ -140,8 +149,67 @@ impl Topic {
         }
     }
 
-    /// Camera frames and their derived images may be dropped under overload; nothing else is.
+    /// Camera frames may be dropped under overload; nothing else is.
     pub fn droppable(self) -> bool {
-        matches!(self, Topic::CameraImage | Topic::FlowImage | Topic::FlowUncertainty)
+        self == Topic::CameraImage
+    }
+}
+
+/// SHA-256 of bytes, lower-case hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The `minnav` metadata record every driver writes: version, command line, the config as
+/// TOML and its SHA-256, the flow estimator, and the SHA-256 of its model file (`none` for
+/// estimators without one).
+pub fn flight_metadata(
+    cfg: &crate::config::Config,
+    command: &str,
+    flow_estimator: &str,
+    model: Option<&[u8]>,
+) -> std::collections::BTreeMap<String, String> {
+    let config = toml::to_string(cfg).unwrap_or_default();
+    std::collections::BTreeMap::from([
+        ("version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+        ("command".to_string(), command.to_string()),
+        ("config_sha256".to_string(), sha256_hex(config.as_bytes())),
+        ("config".to_string(), config),
+        ("flow_estimator".to_string(), flow_estimator.to_string()),
+        ("model_sha256".to_string(), model.map_or_else(|| "none".to_string(), sha256_hex)),
+    ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn topics_have_unique_names_and_foxglove_schemas_where_claimed() {
+        let names: std::collections::BTreeSet<_> = Topic::ALL.iter().map(|t| t.name()).collect();
+        assert_eq!(names.len(), Topic::ALL.len());
+        for t in Topic::ALL {
+            assert_eq!(Topic::from_name(t.name()), Some(t));
+            if let Some(s) = t.schema_name(writer::ImageFormat::Png) {
+                assert_eq!(t.message_encoding(), "json", "{s}");
+                if s.starts_with("foxglove.") {
+                    assert!(schema::foxglove_json_schema(s).is_some(), "{s}");
+                }
+            }
+        }
+        assert_eq!(Topic::CameraImage.schema_name(writer::ImageFormat::Raw), Some("foxglove.RawImage"));
+    }
+
+    #[test]
+    fn metadata_carries_the_config_and_its_hash() {
+        let cfg = crate::config::Config::default_config();
+        let m = flight_metadata(&cfg, "minnav sim", "oracle", None);
+        let back: crate::config::Config = toml::from_str(&m["config"]).unwrap();
+        assert_eq!(back, cfg);
+        assert_eq!(m["config_sha256"], sha256_hex(m["config"].as_bytes()));
+        assert_eq!(m["model_sha256"], "none");
+        // Known SHA-256 of "abc".
+        assert_eq!(sha256_hex(b"abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
     }
 }

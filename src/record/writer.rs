@@ -14,6 +14,9 @@
 use super::flow_input::{self, FlowInput};
 use super::schema::{self, nanos, Time};
 use super::Topic;
+use super::replay::{DecisionRecord, NavigatorRecord};
+use crate::control::pilot::Pilot;
+use crate::control::supervisor::Decision;
 use crate::control::VehicleState;
 use crate::perception::detector::Threat;
 use crate::perception::free_space::FreeSpace;
@@ -108,6 +111,10 @@ enum Item {
         data: Vec<u8>,
     },
     FlowInput(Box<FlowInput>),
+    Metadata {
+        name: String,
+        entries: BTreeMap<String, String>,
+    },
     Bytes {
         topic: Topic,
         t: f64,
@@ -179,8 +186,50 @@ impl RecordHandle {
 
     /// The exact input of one perception step (also drawn as `/flow/image` and
     /// `/flow/uncertainty`). Logged at the flow's time. Never dropped.
-    pub fn perception_input(&self, input: &FlowInput) {
-        self.send(Item::FlowInput(Box::new(input.clone())));
+    pub fn perception_input(&self, input: FlowInput) {
+        self.send(Item::FlowInput(Box::new(input)));
+    }
+
+    /// A metadata record (written between chunks; the writer starts a new chunk after it).
+    pub fn metadata(&self, name: &str, entries: BTreeMap<String, String>) {
+        self.send(Item::Metadata {
+            name: name.to_string(),
+            entries,
+        });
+    }
+
+    /// Already-encoded bytes on `topic` (replay passes recorded messages through).
+    pub fn raw(&self, topic: Topic, t: f64, data: &[u8]) {
+        self.send(Item::Bytes {
+            topic,
+            t,
+            data: data.to_vec(),
+        });
+    }
+
+    /// One control step's decision at `now`: `/control/decision` (what replay compares),
+    /// `/control/setpoint` (what left for the vehicle) and `/control/navigator`.
+    pub fn decision(&self, now: f64, decision: &Decision, pilot: &Pilot) {
+        self.json(
+            Topic::Decision,
+            now,
+            &DecisionRecord {
+                now,
+                decision: decision.clone(),
+            },
+        );
+        self.json(Topic::Setpoint, now, &decision.setpoint);
+        self.json(
+            Topic::Navigator,
+            now,
+            &NavigatorRecord {
+                now,
+                phase: pilot.phase(),
+                phase_name: pilot.phase().map(|p| p.name().to_string()),
+                iterations: pilot.iterations(),
+                dodges: pilot.dodges(),
+            },
+        );
     }
 
     /// Any serialisable message as JSON on `topic` at `t`. Never dropped.
@@ -504,6 +553,10 @@ fn write_loop(
                 r?;
             }
             Item::FlowInput(f) => sink.flow(&f)?,
+            Item::Metadata { name, entries } => sink
+                .w
+                .write_metadata(&mcap::records::Metadata { name, metadata: entries })
+                .map_err(err)?,
             Item::Bytes { topic, t, data } => sink.write(topic, t, &data)?,
             Item::Finish => break,
         }

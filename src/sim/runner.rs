@@ -14,6 +14,10 @@ use crate::geometry::{camera_angular_velocity, Intrinsics};
 use crate::perception::detector::Threat;
 use crate::perception::free_space::FreeSpace;
 use crate::perception::EgoMotion;
+use crate::record::flow_input::FlowInput;
+use crate::record::replay::{PerceptRecord, PilotSetup};
+use crate::record::writer::RecordHandle;
+use crate::record::Topic;
 use nalgebra::Point3;
 use std::collections::VecDeque;
 use std::time::Instant;
@@ -166,7 +170,21 @@ fn motif_at(s: &Scenario, x: f64) -> Option<String> {
     best.map(|(_, m)| m.kind_name().to_string())
 }
 
-pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&mut FrameHook>) -> RunResult {
+pub fn run(scenario: &Scenario, cfg: &Config, method: Method, hook: Option<&mut FrameHook>) -> RunResult {
+    run_recorded(scenario, cfg, method, hook, None)
+}
+
+/// [`run`], recording the flight: camera frames, the exact perception inputs, percepts as they
+/// arrive, every decision, setpoint and navigator state, and the vehicle state of every step.
+/// The order of the messages is the order of the calls into the core, which is what
+/// [`crate::record::replay`] feeds back.
+pub fn run_recorded(
+    scenario: &Scenario,
+    cfg: &Config,
+    method: Method,
+    mut hook: Option<&mut FrameHook>,
+    rec: Option<&RecordHandle>,
+) -> RunResult {
     let c = &scenario.corridor;
     let mut scene = Scene::from_scenario(scenario);
     // Simulation runs in the corridor frame (x along the goal). The goal heading is applied to
@@ -196,7 +214,16 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
         }
         Method::DepthBaseline => Pilot::depth_baseline(cfg, goal, fence),
     };
-    let want_image = estimator.as_ref().is_some_and(|e| e.needs_images()) || hook.is_some();
+    if let Some(rec) = rec {
+        let setup = PilotSetup {
+            method,
+            goal,
+            fence,
+            t0: 0.0,
+        };
+        rec.metadata("pilot", setup.to_metadata());
+    }
+    let want_image = estimator.as_ref().is_some_and(|e| e.needs_images()) || hook.is_some() || rec.is_some();
     let dt = 1.0 / cfg.sim.physics_rate_hz;
     let frame_every = (cfg.sim.physics_rate_hz / cfg.camera.rate_hz).round().max(1.0) as u64;
     let mut prev_frame: Option<Frame> = None;
@@ -219,10 +246,16 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
             velocity_ned_m_s: vehicle.velocity,
             attitude: vehicle.pose().attitude,
         };
+        if let Some(rec) = rec {
+            rec.vehicle_state(&state);
+        }
         // Camera.
         if step % frame_every == 0 {
             let frame = renderer.render(&scene, &vehicle.pose(), t, want_image, true);
             frames += 1;
+            if let Some(rec) = rec.filter(|_| !frame.image.is_empty()) {
+                rec.camera_frame(t, intr.width, intr.height, frame.channels, &frame.image);
+            }
             let t0 = Instant::now();
             let mut percept = Pending {
                 ready_at: t + cfg.sim.perception_latency_s,
@@ -260,10 +293,25 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
                         if tracing::enabled!(tracing::Level::DEBUG) {
                             debug_dynamic(&scene, prev, &flow, &intr, &ego);
                         }
+                        if let Some(rec) = rec {
+                            rec.perception_input(FlowInput {
+                                flow: flow.clone(),
+                                intrinsics: intr,
+                                ego,
+                            });
+                        }
                         percept.percept = pilot.perceive(&flow, &intr, &ego);
+                        if let Some(rec) = rec {
+                            rec.annotations(flow.t, percept.percept.free.as_ref(), percept.percept.threat.as_ref());
+                        }
                         flow_out = Some(flow);
                     }
-                    Err(_) => pilot.flow_failed(),
+                    Err(e) => {
+                        if let Some(rec) = rec {
+                            rec.json(Topic::FlowFailed, t, &serde_json::json!({"t": frame.t, "error": e.to_string()}));
+                        }
+                        pilot.flow_failed()
+                    }
                 }
             }
             if method == Method::DepthBaseline {
@@ -288,6 +336,16 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
             if p.percept.threat.is_some() {
                 events.push(Event::Threat { t, position: pos });
             }
+            if let Some(rec) = rec {
+                rec.json(
+                    Topic::Percept,
+                    t,
+                    &PerceptRecord {
+                        now: t,
+                        percept: p.percept.clone(),
+                    },
+                );
+            }
             let mut dodged = pilot.on_percept(t, &p.percept, &state);
             if let Some(df) = p.depth_frame {
                 dodged |= pilot.observe_depth(t, df, &state);
@@ -298,6 +356,9 @@ pub fn run(scenario: &Scenario, cfg: &Config, method: Method, mut hook: Option<&
         }
         // Control.
         let decision = pilot.step(t, &state);
+        if let Some(rec) = rec {
+            rec.decision(t, &decision, &pilot);
+        }
         vehicle.set_setpoint(decision.setpoint, t);
         let before = vehicle.position;
         vehicle.step(t, dt);
