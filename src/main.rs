@@ -216,7 +216,13 @@ fn main() -> Result<()> {
             let res = if let Some(dir) = frames {
                 std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
                 let mut writer = minnav::sim::frames::FrameWriter::new(dir);
-                let r = run_recorded(&sc, &cfg, method, Some(&mut |f, fl, fs, th| writer.write(f, fl, fs, th)), handle.as_ref());
+                let r = run_recorded(
+                    &sc,
+                    &cfg,
+                    method,
+                    Some(&mut |f, fl, fs, th| writer.write(f, fl, fs, th)),
+                    handle.as_ref(),
+                );
                 writer.finish()?;
                 r
             } else {
@@ -305,8 +311,21 @@ fn main() -> Result<()> {
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
-                println!("replayed {}: {:.2} s of flight in {:.2} s ({:.0}x real time)", file.display(), report.recorded_s, wall, report.recorded_s / wall.max(1e-9));
-                println!("config: {}", if report.same_config { "as recorded" } else { "differs from the recorded one" });
+                println!(
+                    "replayed {}: {:.2} s of flight in {:.2} s ({:.0}x real time)",
+                    file.display(),
+                    report.recorded_s,
+                    wall,
+                    report.recorded_s / wall.max(1e-9)
+                );
+                println!(
+                    "config: {}",
+                    if report.same_config {
+                        "as recorded"
+                    } else {
+                        "differs from the recorded one"
+                    }
+                );
                 println!(
                     "perception inputs: {}, percepts: {} ({} differ), decisions: {} ({} differ)",
                     report.perception_inputs, report.percepts, report.percepts_differing, report.decisions, report.decisions_differing
@@ -317,7 +336,10 @@ fn main() -> Result<()> {
                 match &report.first_difference {
                     None => println!("identical: every decision matches the recording"),
                     Some(d) => {
-                        println!("first difference: {} #{} at t = {:.4} s (record at byte offset {})", d.topic, d.index, d.t, d.offset);
+                        println!(
+                            "first difference: {} #{} at t = {:.4} s (record at byte offset {})",
+                            d.topic, d.index, d.t, d.offset
+                        );
                         println!("  recorded: {}", d.recorded);
                         println!("  replayed: {}", d.replayed);
                     }

@@ -9,8 +9,8 @@ use super::flow_input::FlowInput;
 use super::reader::Recording;
 use super::writer::{Direction, RecordOptions, Recorder};
 use super::Topic;
-use crate::control::supervisor::{Decision, Source};
 use crate::control::setpoint::Setpoint;
+use crate::control::supervisor::{Decision, Source};
 use crate::control::VehicleState;
 use crate::flow::FlowField;
 use crate::geometry::Intrinsics;
@@ -76,7 +76,11 @@ impl std::fmt::Display for BenchRecordReport {
             self.bytes_per_minute / 1e6
         )?;
         for (t, b) in &self.per_topic_bytes {
-            writeln!(f, "  {t}: {:.1} MB/min (message payloads, uncompressed)", *b as f64 / self.seconds * 60.0 / 1e6)?;
+            writeln!(
+                f,
+                "  {t}: {:.1} MB/min (message payloads, uncompressed)",
+                *b as f64 / self.seconds * 60.0 / 1e6
+            )?;
         }
         Ok(())
     }
@@ -93,7 +97,10 @@ fn texture(w: usize, h: usize, rng: &mut Rng) -> Vec<u8> {
             let (x0, y0) = (fx as usize, fy as usize);
             let (ax, ay) = (fx - x0 as f64, fy - y0 as f64);
             let g = |x: usize, y: usize| coarse[y * cw + x];
-            let v = g(x0, y0) * (1.0 - ax) * (1.0 - ay) + g(x0 + 1, y0) * ax * (1.0 - ay) + g(x0, y0 + 1) * (1.0 - ax) * ay + g(x0 + 1, y0 + 1) * ax * ay;
+            let v = g(x0, y0) * (1.0 - ax) * (1.0 - ay)
+                + g(x0 + 1, y0) * ax * (1.0 - ay)
+                + g(x0, y0 + 1) * (1.0 - ax) * ay
+                + g(x0 + 1, y0 + 1) * ax * ay;
             out[r * w + c] = (v + rng.range(0.0, 40.0)).min(255.0) as u8;
         }
     }
@@ -147,7 +154,11 @@ pub fn run(o: &BenchRecordOptions) -> Result<BenchRecordReport> {
         };
         rec.vehicle_state(&state);
         rec.mavlink_raw(Direction::In, t, &mavlink_in);
-        rec.mavlink_decoded(Direction::In, t, &serde_json::json!({"LOCAL_POSITION_NED": {"time_boot_ms": (t * 1e3) as u32}}));
+        rec.mavlink_decoded(
+            Direction::In,
+            t,
+            &serde_json::json!({"LOCAL_POSITION_NED": {"time_boot_ms": (t * 1e3) as u32}}),
+        );
         telemetry += 5;
         while next_frame <= t + 1e-9 {
             let (ox, oy) = (((next_frame * 40.0) as usize) % o.width, ((next_frame * 15.0) as usize) % o.height);
@@ -190,7 +201,11 @@ pub fn run(o: &BenchRecordOptions) -> Result<BenchRecordReport> {
         );
         rec.json(Topic::Setpoint, t, &decision.setpoint);
         rec.mavlink_raw(Direction::Out, t, &mavlink_out);
-        rec.mavlink_decoded(Direction::Out, t, &serde_json::json!({"SET_POSITION_TARGET_LOCAL_NED": {"type_mask": decision.setpoint.type_mask()}}));
+        rec.mavlink_decoded(
+            Direction::Out,
+            t,
+            &serde_json::json!({"SET_POSITION_TARGET_LOCAL_NED": {"type_mask": decision.setpoint.type_mask()}}),
+        );
         telemetry += 4;
     }
     let stats = rec.finish()?;

@@ -3,10 +3,13 @@
 //! estimator produced them (the simulator's oracle needs ground truth that a recording has not
 //! got; an ONNX model on another machine may round differently).
 //!
-//! Layout (all little-endian): `b"MNFI"`, version `u32` (1), width `u32`, height `u32`, `t`
+//! Layout (all little-endian): `b"MNFI"`, version `u32` (2), width `u32`, height `u32`, `t`
 //! and `dt_s` `f64`, intrinsics `fx fy cx cy` `f64`, ego velocity (camera frame, m/s) and
 //! angular velocity (rad/s) `f64` x 3 each, then `u`, `v`, `sigma_u`, `sigma_v` as `f32` x
-//! width*height each.
+//! width*height each, byte-planed: per channel, the first byte of every value, then the
+//! second, and so on. The bits are unchanged; the planes of exponents and high mantissa bytes
+//! are smooth, which the chunk compression squeezes to a fraction (the plain layout barely
+//! compresses).
 
 use crate::flow::FlowField;
 use crate::geometry::Intrinsics;
@@ -14,9 +17,9 @@ use crate::perception::EgoMotion;
 use nalgebra::Vector3;
 
 /// The MCAP message encoding of `/perception/input`.
-pub const ENCODING: &str = "minnav.flow_input.v1";
+pub const ENCODING: &str = "minnav.flow_input.v2";
 const MAGIC: &[u8; 4] = b"MNFI";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 const HEADER_BYTES: usize = 4 + 4 + 4 + 4 + 8 * 2 + 8 * 4 + 8 * 6;
 /// Largest flow field accepted when decoding (8K x 8K): a corrupt size cannot make it allocate
 /// without bound.
@@ -37,7 +40,7 @@ pub enum FlowInputError {
     #[error("perception input does not start with MNFI (found {found:02x?}): not written by this recorder")]
     BadMagic { found: [u8; 4] },
     #[error(
-        "perception input version {0} is not supported (this build reads version 1): replay it with the MinNav version that recorded it"
+        "perception input version {0} is not supported (this build reads version 2): replay it with the MinNav version that recorded it"
     )]
     Version(u32),
     #[error("perception input claims {width}x{height} pixels, which needs {need} bytes, but it has {len}")]
@@ -72,12 +75,10 @@ pub fn encode(input: &FlowInput) -> Vec<u8> {
         out.extend_from_slice(&s.to_le_bytes());
     }
     for ch in [&f.u, &f.v, &f.sigma_u, &f.sigma_v] {
-        for x in ch.iter().take(n) {
-            out.extend_from_slice(&x.to_le_bytes());
-        }
         // A short channel (never produced by a valid estimator) is padded so the size holds.
-        for _ in ch.len()..n {
-            out.extend_from_slice(&f32::NAN.to_le_bytes());
+        let value = |i: usize| ch.get(i).copied().unwrap_or(f32::NAN).to_le_bytes();
+        for plane in 0..4 {
+            out.extend((0..n).map(|i| value(i)[plane]));
         }
     }
     out
@@ -116,9 +117,9 @@ pub fn decode(b: &[u8]) -> Result<FlowInput, FlowInputError> {
     let n = n as usize;
     let channel = |c: usize| -> Vec<f32> {
         let start = HEADER_BYTES + 4 * n * c;
-        b[start..start + 4 * n]
-            .chunks_exact(4)
-            .map(|x| f32::from_le_bytes(x.try_into().expect("4 bytes")))
+        let planes = &b[start..start + 4 * n];
+        (0..n)
+            .map(|i| f32::from_le_bytes([planes[i], planes[n + i], planes[2 * n + i], planes[3 * n + i]]))
             .collect()
     };
     let (w, h) = (width as usize, height as usize);

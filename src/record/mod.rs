@@ -17,9 +17,9 @@
 //! | topic | schema | encoding | dropped under overload |
 //! |---|---|---|---|
 //! | `/camera/image` | `foxglove.CompressedImage` (png, jpeg) or `foxglove.RawImage` | json | yes |
-//! | `/flow/image` | `foxglove.RawImage` rgb8 (direction = hue, magnitude = brightness, downsampled) | json | no (derived from the input) |
-//! | `/flow/uncertainty` | `foxglove.RawImage` mono8 (sigma, 0..4 px -> 0..255, downsampled) | json | no (derived from the input) |
-//! | `/perception/input` | none: [`flow_input`] binary | `minnav.flow_input.v1` | no |
+//! | `/flow/image` | `foxglove.CompressedImage` PNG (direction = hue, magnitude = brightness, at most 160 px wide) | json | no (derived from the input) |
+//! | `/flow/uncertainty` | `foxglove.CompressedImage` PNG (sigma 0..4 px as black..white, at most 160 px wide) | json | no (derived from the input) |
+//! | `/perception/input` | none: [`flow_input`] binary | `minnav.flow_input.v2` | no |
 //! | `/perception/flow_failed` | `minnav.FlowFailed` (the estimator gave no valid flow for a frame) | json | no |
 //! | `/perception/annotations` | `foxglove.ImageAnnotations` (free-space contour and centre, threat box) | json | no |
 //! | `/perception/percept` | `minnav.Percept` | json | no |
@@ -126,7 +126,7 @@ impl Topic {
                 writer::ImageFormat::Raw => "foxglove.RawImage",
                 _ => "foxglove.CompressedImage",
             },
-            Topic::FlowImage | Topic::FlowUncertainty => "foxglove.RawImage",
+            Topic::FlowImage | Topic::FlowUncertainty => "foxglove.CompressedImage",
             Topic::PerceptionInput | Topic::MavlinkInRaw | Topic::MavlinkOutRaw => return None,
             Topic::Annotations => "foxglove.ImageAnnotations",
             Topic::FlowFailed => "minnav.FlowFailed",
@@ -210,6 +210,9 @@ mod tests {
         assert_eq!(m["config_sha256"], sha256_hex(m["config"].as_bytes()));
         assert_eq!(m["model_sha256"], "none");
         // Known SHA-256 of "abc".
-        assert_eq!(sha256_hex(b"abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+        assert_eq!(
+            sha256_hex(b"abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
     }
 }

@@ -81,7 +81,9 @@ pub enum ReplayError {
     NoSetup { path: String },
     #[error("{path}: the `pilot` metadata record is not valid: {message}")]
     BadSetup { path: String, message: String },
-    #[error("{path} records the depth baseline, which plans on rendered metric depth that is not recorded: only MinNav flights can be replayed")]
+    #[error(
+        "{path} records the depth baseline, which plans on rendered metric depth that is not recorded: only MinNav flights can be replayed"
+    )]
     DepthBaseline { path: String },
     #[error("{path}: the {topic} message at byte offset {offset} (t = {t:.3} s) cannot be read: {what}")]
     BadMessage {
@@ -132,7 +134,10 @@ impl ReplayReport {
 }
 
 /// Reads the `pilot` setup (metadata comes before any message).
-pub fn setup(rec: &Recording) -> Result<(PilotSetup, BTreeMap<String, BTreeMap<String, String>>), ReplayError> {
+/// Metadata records by name.
+pub type Metadata = BTreeMap<String, BTreeMap<String, String>>;
+
+pub fn setup(rec: &Recording) -> Result<(PilotSetup, Metadata), ReplayError> {
     let scan = rec.scan(|_| ControlFlow::Break(()))?;
     let entry = scan
         .metadata
@@ -203,7 +208,15 @@ fn json<T: for<'de> Deserialize<'de>>(path: &str, m: &MessageView) -> Result<T, 
     serde_json::from_slice(m.data).map_err(|e| bad(path, m, e))
 }
 
-fn note_difference(report: &mut ReplayReport, topic: Topic, index: u64, t: f64, offset: u64, recorded: &impl Serialize, replayed: &impl Serialize) {
+fn note_difference(
+    report: &mut ReplayReport,
+    topic: Topic,
+    index: u64,
+    t: f64,
+    offset: u64,
+    recorded: &impl Serialize,
+    replayed: &impl Serialize,
+) {
     if report.first_difference.is_none() {
         report.first_difference = Some(Difference {
             topic: topic.name().to_string(),
@@ -301,7 +314,13 @@ fn step(
             }
         }
         // Derived from what is replayed, and written anew.
-        Topic::FlowImage | Topic::FlowUncertainty | Topic::Annotations | Topic::Setpoint | Topic::Navigator | Topic::Pose | Topic::Transform => {}
+        Topic::FlowImage
+        | Topic::FlowUncertainty
+        | Topic::Annotations
+        | Topic::Setpoint
+        | Topic::Navigator
+        | Topic::Pose
+        | Topic::Transform => {}
     }
     Ok(())
 }

@@ -12,9 +12,9 @@
 //! [`super::reader`] reads.
 
 use super::flow_input::{self, FlowInput};
+use super::replay::{DecisionRecord, NavigatorRecord};
 use super::schema::{self, nanos, Time};
 use super::Topic;
-use super::replay::{DecisionRecord, NavigatorRecord};
 use crate::control::pilot::Pilot;
 use crate::control::supervisor::Decision;
 use crate::control::VehicleState;
@@ -494,8 +494,13 @@ impl Sink {
         let t = input.flow.t;
         self.write(Topic::PerceptionInput, t, &flow_input::encode(input))?;
         let (rgb, mono) = flow_images(input, t);
-        self.write(Topic::FlowImage, t, &serde_json::to_vec(&rgb).map_err(|e| self.err(e))?)?;
-        self.write(Topic::FlowUncertainty, t, &serde_json::to_vec(&mono).map_err(|e| self.err(e))?)
+        for (topic, img, channels) in [(Topic::FlowImage, rgb, 3), (Topic::FlowUncertainty, mono, 1)] {
+            match encode_image(ImageFormat::Png, t, img.width, img.height, channels, &img.data) {
+                Ok(json) => self.write(topic, t, &json)?,
+                Err(_) => self.stats.frames_failed += 1,
+            }
+        }
+        Ok(())
     }
 }
 
