@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Installs what MinNav needs to build on Debian 12: a C toolchain, clang (for the OpenCV
-# bindings) and OpenCV 4.6 from Debian. Rust comes from rustup (https://rustup.rs).
+# bindings) and OpenCV 4.6 from Debian, and, for the recording interoperability test, Python's
+# `mcap` reader and Foxglove's schema definitions in .venv (ignored by git). Rust comes from
+# rustup (https://rustup.rs).
 set -euo pipefail
 need=()
-for p in build-essential pkg-config clang libclang-dev libopencv-dev; do
+for p in build-essential pkg-config clang libclang-dev libopencv-dev python3 python3-venv; do
     dpkg -s "$p" >/dev/null 2>&1 || need+=("$p")
 done
 if [ ${#need[@]} -gt 0 ]; then
@@ -15,4 +17,9 @@ fi
 if ! command -v cargo >/dev/null 2>&1; then
     echo "error: cargo not found. Install Rust with rustup (https://rustup.rs), then rerun." >&2
     exit 1
+fi
+venv="$(dirname "$0")/../.venv"
+if ! "$venv/bin/python" -c "import mcap, foxglove_schemas_protobuf" >/dev/null 2>&1; then
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install -q mcap==1.6.0 foxglove-schemas-protobuf==0.4.0
 fi

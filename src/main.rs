@@ -204,8 +204,10 @@ fn main() -> Result<()> {
                     let mut meta = minnav::record::flight_metadata(&cfg, &std::env::args().collect::<Vec<_>>().join(" "), &flow_name, None);
                     meta.insert("scenario".into(), sc.to_toml());
                     meta.insert("method".into(), method.name());
+                    // Virtual time: wait for the writer rather than drop frames.
                     let opts = RecordOptions {
                         image_format,
+                        wait_when_full: true,
                         ..RecordOptions::default()
                     };
                     Some(Recorder::create(p, opts, meta)?)
@@ -292,6 +294,7 @@ fn main() -> Result<()> {
                         p,
                         RecordOptions {
                             image_format,
+                            wait_when_full: true,
                             ..RecordOptions::default()
                         },
                         m,

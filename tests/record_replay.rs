@@ -28,7 +28,11 @@ const METHOD: Method = Method::MinNav {
 /// Flies one-tree with recording; returns the file's bytes, the number of control steps and
 /// the run's result.
 fn record(cfg: &Config, path: &Path) -> (Vec<u8>, minnav::sim::runner::RunResult) {
-    let rec = Recorder::create(path, RecordOptions::default(), flight_metadata(cfg, "test", "oracle", None)).unwrap();
+    let opts = RecordOptions {
+        wait_when_full: true,
+        ..RecordOptions::default()
+    };
+    let rec = Recorder::create(path, opts, flight_metadata(cfg, "test", "oracle", None)).unwrap();
     let h = rec.handle();
     let r = run_recorded(&one_tree(), cfg, METHOD, None, Some(&h));
     drop(h);
@@ -102,7 +106,11 @@ fn a_recorded_flight_replays_with_identical_decisions_and_survives_cuts() {
 
     // --out: the replayed flight is itself a recording that replays identically.
     let out_path = scratch("replayed.mcap");
-    let out = Recorder::create(&out_path, RecordOptions::default(), flight_metadata(&cfg, "replay", "oracle", None)).unwrap();
+    let opts = RecordOptions {
+        wait_when_full: true,
+        ..RecordOptions::default()
+    };
+    let out = Recorder::create(&out_path, opts, flight_metadata(&cfg, "replay", "oracle", None)).unwrap();
     let h = out.handle();
     assert!(replay(&rec, &cfg, Some(&h)).unwrap().identical());
     drop(h);

@@ -45,6 +45,8 @@ pub enum FlowInputError {
     Version(u32),
     #[error("perception input claims {width}x{height} pixels, which needs {need} bytes, but it has {len}")]
     Size { width: u32, height: u32, need: u64, len: usize },
+    #[error("perception input is not valid: {0}")]
+    Invalid(String),
 }
 
 pub fn encode(input: &FlowInput) -> Vec<u8> {
@@ -105,7 +107,7 @@ pub fn decode(b: &[u8]) -> Result<FlowInput, FlowInputError> {
     let (width, height) = (u32_at(8), u32_at(12));
     let n = u64::from(width) * u64::from(height);
     let need = HEADER_BYTES as u64 + 16 * n;
-    if n > MAX_PIXELS as u64 || need != b.len() as u64 {
+    if n == 0 || n > MAX_PIXELS as u64 || need != b.len() as u64 {
         return Err(FlowInputError::Size {
             width,
             height,
@@ -123,7 +125,12 @@ pub fn decode(b: &[u8]) -> Result<FlowInput, FlowInputError> {
             .collect()
     };
     let (w, h) = (width as usize, height as usize);
-    Ok(FlowInput {
+    if s.iter().any(|x| !x.is_finite()) || !(s[2] > 0.0 && s[3] > 0.0) {
+        return Err(FlowInputError::Invalid(
+            "its time, interval, intrinsics (focal lengths must be positive) or ego-motion are not finite".into(),
+        ));
+    }
+    let input = FlowInput {
         flow: FlowField {
             width: w,
             height: h,
@@ -146,7 +153,9 @@ pub fn decode(b: &[u8]) -> Result<FlowInput, FlowInputError> {
             velocity_cam_m_s: Vector3::new(s[6], s[7], s[8]),
             omega_cam_rad_s: Vector3::new(s[9], s[10], s[11]),
         },
-    })
+    };
+    input.flow.check().map_err(|e| FlowInputError::Invalid(e.to_string()))?;
+    Ok(input)
 }
 
 #[cfg(test)]
@@ -208,5 +217,11 @@ mod tests {
         huge[8..12].copy_from_slice(&u32::MAX.to_le_bytes());
         huge[12..16].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(matches!(decode(&huge), Err(FlowInputError::Size { .. })));
+        let mut nan = sample();
+        nan.flow.u[3] = f32::NAN;
+        assert!(matches!(decode(&encode(&nan)), Err(FlowInputError::Invalid(_))));
+        let mut zero_focal = sample();
+        zero_focal.intrinsics.fx = 0.0;
+        assert!(matches!(decode(&encode(&zero_focal)), Err(FlowInputError::Invalid(_))));
     }
 }

@@ -2,7 +2,9 @@
 //! as Foxglove's published schemas define them; times as `{sec, nsec}`; bytes as base64), and
 //! the JSON Schema documents written into the file for each of them.
 //!
-//! Only the types the recorder writes are here: `foxglove.RawImage`, `foxglove.CompressedImage`,
+//! Field lists follow Foxglove's current definitions (ImageAnnotations and its annotations
+//! carry `timestamp` and `metadata`; viewers that predate them ignore them). Only the types the
+//! recorder writes are here: `foxglove.RawImage`, `foxglove.CompressedImage`,
 //! `foxglove.ImageAnnotations` (with `CircleAnnotation`, `PointsAnnotation`, `TextAnnotation`),
 //! `foxglove.PoseInFrame` and `foxglove.FrameTransform`.
 
@@ -122,6 +124,22 @@ impl Color {
     };
 }
 
+/// `foxglove.KeyValuePair`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KeyValuePair {
+    pub key: String,
+    pub value: String,
+}
+
+impl KeyValuePair {
+    pub fn new(key: &str, value: impl Into<String>) -> Self {
+        Self {
+            key: key.to_string(),
+            value: value.into(),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CircleAnnotation {
     pub timestamp: Time,
@@ -130,6 +148,7 @@ pub struct CircleAnnotation {
     pub thickness: f64,
     pub fill_color: Color,
     pub outline_color: Color,
+    pub metadata: Vec<KeyValuePair>,
 }
 
 /// `foxglove.PointsAnnotationType`: 0 unknown, 1 points, 2 line loop, 3 line strip, 4 line list.
@@ -145,6 +164,7 @@ pub struct PointsAnnotation {
     pub outline_colors: Vec<Color>,
     pub fill_color: Color,
     pub thickness: f64,
+    pub metadata: Vec<KeyValuePair>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -155,13 +175,28 @@ pub struct TextAnnotation {
     pub font_size: f64,
     pub text_color: Color,
     pub background_color: Color,
+    pub metadata: Vec<KeyValuePair>,
 }
 
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ImageAnnotations {
+    pub timestamp: Time,
     pub circles: Vec<CircleAnnotation>,
     pub points: Vec<PointsAnnotation>,
     pub texts: Vec<TextAnnotation>,
+    pub metadata: Vec<KeyValuePair>,
+}
+
+impl ImageAnnotations {
+    pub fn empty(timestamp: Time) -> Self {
+        Self {
+            timestamp,
+            circles: vec![],
+            points: vec![],
+            texts: vec![],
+            metadata: vec![],
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -254,6 +289,10 @@ fn quaternion() -> Value {
     )
 }
 
+fn key_values() -> Value {
+    array(object("foxglove.KeyValuePair", &[("key", string()), ("value", string())]))
+}
+
 fn string() -> Value {
     json!({"type": "string"})
 }
@@ -314,6 +353,7 @@ pub fn foxglove_json_schema(name: &str) -> Option<Value> {
                     ("thickness", number()),
                     ("fill_color", color()),
                     ("outline_color", color()),
+                    ("metadata", key_values()),
                 ],
             );
             let points = object(
@@ -332,6 +372,7 @@ pub fn foxglove_json_schema(name: &str) -> Option<Value> {
                     ("outline_colors", array(color())),
                     ("fill_color", color()),
                     ("thickness", number()),
+                    ("metadata", key_values()),
                 ],
             );
             let text = object(
@@ -343,11 +384,18 @@ pub fn foxglove_json_schema(name: &str) -> Option<Value> {
                     ("font_size", number()),
                     ("text_color", color()),
                     ("background_color", color()),
+                    ("metadata", key_values()),
                 ],
             );
             object(
                 name,
-                &[("circles", array(circle)), ("points", array(points)), ("texts", array(text))],
+                &[
+                    ("timestamp", time()),
+                    ("circles", array(circle)),
+                    ("points", array(points)),
+                    ("texts", array(text)),
+                    ("metadata", key_values()),
+                ],
             )
         }
         "foxglove.PoseInFrame" => {
@@ -416,7 +464,10 @@ mod tests {
 
     fn samples() -> Vec<(&'static str, Value)> {
         let p = Point2 { x: 1.0, y: 2.0 };
+        let kv = vec![KeyValuePair::new("kind", "free_space")];
         let ann = ImageAnnotations {
+            timestamp: t(),
+            metadata: kv.clone(),
             circles: vec![CircleAnnotation {
                 timestamp: t(),
                 position: p,
@@ -424,6 +475,7 @@ mod tests {
                 thickness: 1.0,
                 fill_color: Color::GREEN,
                 outline_color: Color::GREEN,
+                metadata: kv.clone(),
             }],
             points: vec![PointsAnnotation {
                 timestamp: t(),
@@ -433,6 +485,7 @@ mod tests {
                 outline_colors: vec![Color::RED],
                 fill_color: Color::CLEAR,
                 thickness: 1.0,
+                metadata: kv.clone(),
             }],
             texts: vec![TextAnnotation {
                 timestamp: t(),
@@ -441,6 +494,7 @@ mod tests {
                 font_size: 12.0,
                 text_color: Color::WHITE,
                 background_color: Color::CLEAR,
+                metadata: kv.clone(),
             }],
         };
         let v = Vector3 { x: 1.0, y: 2.0, z: 3.0 };
@@ -510,7 +564,10 @@ mod tests {
                 set(&["timestamp", "frame_id", "width", "height", "encoding", "step", "data"]),
             ),
             ("foxglove.CompressedImage", set(&["timestamp", "frame_id", "data", "format"])),
-            ("foxglove.ImageAnnotations", set(&["circles", "points", "texts"])),
+            (
+                "foxglove.ImageAnnotations",
+                set(&["timestamp", "circles", "points", "texts", "metadata"]),
+            ),
             ("foxglove.PoseInFrame", set(&["timestamp", "frame_id", "pose"])),
             (
                 "foxglove.FrameTransform",
@@ -529,7 +586,15 @@ mod tests {
         let ann = &msgs[2].1;
         assert_eq!(
             keys(&ann["circles"][0]),
-            set(&["timestamp", "position", "diameter", "thickness", "fill_color", "outline_color"])
+            set(&[
+                "timestamp",
+                "position",
+                "diameter",
+                "thickness",
+                "fill_color",
+                "outline_color",
+                "metadata"
+            ])
         );
         assert_eq!(
             keys(&ann["points"][0]),
@@ -540,14 +605,24 @@ mod tests {
                 "outline_color",
                 "outline_colors",
                 "fill_color",
-                "thickness"
+                "thickness",
+                "metadata"
             ])
         );
         assert_eq!(
             keys(&ann["texts"][0]),
-            set(&["timestamp", "position", "text", "font_size", "text_color", "background_color"])
+            set(&[
+                "timestamp",
+                "position",
+                "text",
+                "font_size",
+                "text_color",
+                "background_color",
+                "metadata"
+            ])
         );
         assert_eq!(keys(&ann["circles"][0]["fill_color"]), set(&["r", "g", "b", "a"]));
+        assert_eq!(keys(&ann["metadata"][0]), set(&["key", "value"]));
         assert_eq!(keys(&msgs[3].1["pose"]), set(&["position", "orientation"]));
         assert_eq!(keys(&msgs[3].1["pose"]["orientation"]), set(&["x", "y", "z", "w"]));
         assert_eq!(keys(&msgs[0].1["timestamp"]), set(&["sec", "nsec"]));

@@ -64,8 +64,13 @@ pub enum Compression {
 #[derive(Clone, Debug)]
 pub struct RecordOptions {
     pub image_format: ImageFormat,
-    /// Camera frames waiting for the writer beyond this are dropped (and counted).
+    /// Camera frames waiting for the writer beyond this are dropped (and counted), or waited
+    /// for with [`RecordOptions::wait_when_full`].
     pub max_queued_frames: usize,
+    /// Virtual-time drivers (the simulator) run faster than real time and would drop frames
+    /// that a real camera never delivers that fast: they wait for the writer instead, so the
+    /// recording is complete. Real-time drivers keep this false: the control path never waits.
+    pub wait_when_full: bool,
     pub compression: Compression,
     /// Uncompressed bytes per chunk: the most a cut-off file loses (plus what the operating
     /// system had not written).
@@ -77,6 +82,7 @@ impl Default for RecordOptions {
         Self {
             image_format: ImageFormat::Png,
             max_queued_frames: 8,
+            wait_when_full: false,
             compression: Compression::Zstd,
             chunk_size_bytes: 1 << 20,
         }
@@ -135,6 +141,7 @@ pub struct RecordHandle {
     tx: Sender<Item>,
     shared: Arc<Shared>,
     max_frames: usize,
+    wait_when_full: bool,
 }
 
 /// Direction of a MAVLink frame, from the companion computer's side.
@@ -167,11 +174,17 @@ impl RecordHandle {
     /// A camera frame, row-major, `channels` (1 = mono, 3 = RGB) bytes a pixel, captured at `t`.
     /// Returns false when it was dropped because the writer is behind.
     pub fn camera_frame(&self, t: f64, width: usize, height: usize, channels: usize, data: &[u8]) -> bool {
-        let q = self.shared.queued_frames.fetch_add(1, Ordering::AcqRel);
-        if q >= self.max_frames {
+        loop {
+            let q = self.shared.queued_frames.fetch_add(1, Ordering::AcqRel);
+            if q < self.max_frames {
+                break;
+            }
             self.shared.queued_frames.fetch_sub(1, Ordering::AcqRel);
-            self.shared.frames_dropped.fetch_add(1, Ordering::Relaxed);
-            return false;
+            if !self.wait_when_full || self.failed() {
+                self.shared.frames_dropped.fetch_add(1, Ordering::Relaxed);
+                return false;
+            }
+            std::thread::sleep(std::time::Duration::from_micros(200));
         }
         let n = (width * height * channels).min(data.len());
         self.send(Item::Image {
@@ -303,9 +316,9 @@ impl RecordHandle {
 
 /// Builds the `foxglove.ImageAnnotations` for one percept.
 pub fn annotations(t: f64, free: Option<&FreeSpace>, threat: Option<&Threat>) -> schema::ImageAnnotations {
-    use schema::{CircleAnnotation, Color, Point2, PointsAnnotation};
+    use schema::{CircleAnnotation, Color, KeyValuePair, Point2, PointsAnnotation};
     let ts = Time::from_secs(t);
-    let mut a = schema::ImageAnnotations::default();
+    let mut a = schema::ImageAnnotations::empty(ts);
     if let Some(f) = free {
         a.points.push(PointsAnnotation {
             timestamp: ts,
@@ -322,6 +335,10 @@ pub fn annotations(t: f64, free: Option<&FreeSpace>, threat: Option<&Threat>) ->
             outline_colors: vec![],
             fill_color: Color::CLEAR,
             thickness: 1.0,
+            metadata: vec![
+                KeyValuePair::new("kind", "free_space"),
+                KeyValuePair::new("area_fraction", format!("{:.4}", f.area_fraction)),
+            ],
         });
         a.circles.push(CircleAnnotation {
             timestamp: ts,
@@ -333,6 +350,7 @@ pub fn annotations(t: f64, free: Option<&FreeSpace>, threat: Option<&Threat>) ->
             thickness: 1.0,
             fill_color: Color::GREEN,
             outline_color: Color::GREEN,
+            metadata: vec![KeyValuePair::new("kind", "free_space_centre")],
         });
     }
     if let Some(th) = threat {
@@ -346,6 +364,7 @@ pub fn annotations(t: f64, free: Option<&FreeSpace>, threat: Option<&Threat>) ->
             outline_colors: vec![],
             fill_color: Color::CLEAR,
             thickness: 1.0,
+            metadata: vec![KeyValuePair::new("kind", "threat")],
         });
     }
     a
@@ -379,6 +398,7 @@ impl Recorder {
         });
         let (tx, rx) = channel();
         let max_frames = opts.max_queued_frames.max(1);
+        let wait_when_full = opts.wait_when_full;
         let path = path.to_path_buf();
         let sh = shared.clone();
         let thread = std::thread::Builder::new()
@@ -395,7 +415,12 @@ impl Recorder {
                 source,
             })?;
         Ok(Self {
-            handle: RecordHandle { tx, shared, max_frames },
+            handle: RecordHandle {
+                tx,
+                shared,
+                max_frames,
+                wait_when_full,
+            },
             thread: Some(thread),
         })
     }
