@@ -13,6 +13,16 @@
 //! - [`flow_input`]: the exact perception input (flow field, intrinsics, ego-motion) in a
 //!   compact binary encoding, so that replay feeds the core bit-identical numbers.
 //!
+//! # For a driver
+//! Create one [`Recorder`] with [`flight_metadata`], hand [`writer::RecordHandle`] clones to
+//! the tasks, and call from each: `camera_frame` (returns false when dropped),
+//! `perception_input` and `annotations` per flow field, `json(Topic::Percept, ...)` with a
+//! [`replay::PerceptRecord`] when a percept reaches the control loop, `vehicle_state` per
+//! telemetry update, `decision` per control step, `mavlink_raw` / `mavlink_decoded` for every
+//! MAVLink frame in ([`writer::Direction::In`]) and out. Keep the order of these calls the
+//! order of the calls into the core: replay depends on it. `finish` at the end reports counts
+//! and drops.
+//!
 //! # Channels
 //! | topic | schema | encoding | dropped under overload |
 //! |---|---|---|---|
