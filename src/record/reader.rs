@@ -18,7 +18,9 @@ use std::path::Path;
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// A chunk claiming more than this uncompressed is treated as corrupt (the writer's chunks
 /// are about 1 MiB; the largest single message, a 4K RGB frame as base64 JSON, is ~35 MiB).
-const MAX_CHUNK_UNCOMPRESSED: u64 = 1 << 30;
+/// No record inside a chunk may be longer than its chunk, so this also bounds what a corrupt
+/// length inside a chunk can make the reader allocate.
+const MAX_CHUNK_UNCOMPRESSED: u64 = 256 << 20;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
@@ -222,7 +224,8 @@ impl<F: FnMut(MessageView) -> ControlFlow<()>> Walker<'_, F> {
         Ok(ControlFlow::Continue(()))
     }
 
-    fn chunk(&mut self, header: mcap::records::ChunkHeader, data: &[u8], offset: u64) -> Result<ControlFlow<()>, ReadError> {
+    /// `raw` is the whole chunk record (opcode, length, body).
+    fn chunk(&mut self, header: mcap::records::ChunkHeader, raw: &[u8], offset: u64) -> Result<ControlFlow<()>, ReadError> {
         if !matches!(header.compression.as_str(), "" | "zstd" | "lz4") {
             return Err(self.corrupt(
                 offset,
@@ -236,17 +239,44 @@ impl<F: FnMut(MessageView) -> ControlFlow<()>> Walker<'_, F> {
             return Err(self.corrupt(
                 offset,
                 format!(
-                    "chunk claims {} bytes uncompressed (more than the 1 GiB limit)",
+                    "chunk claims {} bytes uncompressed (more than the 256 MiB limit)",
                     header.uncompressed_size
                 ),
             ));
         }
-        let reader = mcap::read::ChunkReader::new(header, data).map_err(|e| self.corrupt(offset, format!("chunk: {e}")))?;
+        // The sans-I/O reader, fed this one record, decompresses it, checks its CRC and yields
+        // the records inside, none longer than the chunk claims to hold.
+        let opts = mcap::sans_io::linear_reader::LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_record_length_limit(header.uncompressed_size as usize);
+        let mut reader = mcap::sans_io::linear_reader::LinearReader::new_with_options(opts);
+        let mut input = raw;
+        let mut i = 0usize;
         self.scan.chunks += 1;
-        for (i, rec) in reader.enumerate() {
-            let rec = rec.map_err(|e| self.corrupt(offset, format!("chunk, record {i} inside it: {e}")))?;
-            if self.record(rec, offset, &format!("chunk, record {i} inside it: "))?.is_break() {
-                return Ok(ControlFlow::Break(()));
+        while let Some(event) = reader.next_event() {
+            use mcap::sans_io::linear_reader::LinearReadEvent;
+            match event {
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    if input.is_empty() {
+                        break; // the chunk is done
+                    }
+                    let n = need.min(input.len());
+                    reader.insert(n).copy_from_slice(&input[..n]);
+                    reader.notify_read(n);
+                    input = &input[n..];
+                }
+                Ok(LinearReadEvent::Record { data, opcode }) => {
+                    let what = format!("chunk, record {i} inside it: ");
+                    let rec = mcap::parse_record(opcode, data)
+                        .map_err(|e| self.corrupt(offset, format!("{what}{} record: {e}", op_name(opcode))))?;
+                    if self.record(rec, offset, &what)?.is_break() {
+                        return Ok(ControlFlow::Break(()));
+                    }
+                    i += 1;
+                }
+                Err(e) => return Err(self.corrupt(offset, format!("chunk, record {i} inside it: {e}"))),
             }
         }
         Ok(ControlFlow::Continue(()))
@@ -337,7 +367,7 @@ pub fn scan(path: &str, b: &[u8], on_message: impl FnMut(MessageView) -> Control
             }
         };
         let flow = match rec {
-            Record::Chunk { header, data } => match w.chunk(header, &data, pos) {
+            Record::Chunk { header, .. } => match w.chunk(header, &b[p..end as usize], pos) {
                 Ok(f) => f,
                 Err(e) => {
                     zero_tail(&mut w, e)?;

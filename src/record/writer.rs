@@ -75,6 +75,8 @@ pub struct RecordOptions {
     /// Uncompressed bytes per chunk: the most a cut-off file loses (plus what the operating
     /// system had not written).
     pub chunk_size_bytes: u64,
+    /// Threads encoding camera frames (PNG / JPEG / base64), beside the one writing the file.
+    pub encoder_threads: usize,
 }
 
 impl Default for RecordOptions {
@@ -85,6 +87,7 @@ impl Default for RecordOptions {
             wait_when_full: false,
             compression: Compression::Zstd,
             chunk_size_bytes: 1 << 20,
+            encoder_threads: 2,
         }
     }
 }
@@ -108,30 +111,26 @@ impl RecordStats {
     }
 }
 
+/// A camera frame on its way to an encoder thread.
+struct RawFrame {
+    t: f64,
+    width: u32,
+    height: u32,
+    channels: u8,
+    data: Vec<u8>,
+}
+
 enum Item {
-    Image {
-        t: f64,
-        width: u32,
-        height: u32,
-        channels: u8,
-        data: Vec<u8>,
-    },
     FlowInput(Box<FlowInput>),
-    Metadata {
-        name: String,
-        entries: BTreeMap<String, String>,
-    },
-    Bytes {
-        topic: Topic,
-        t: f64,
-        data: Vec<u8>,
-    },
+    Metadata { name: String, entries: BTreeMap<String, String> },
+    Bytes { topic: Topic, t: f64, data: Vec<u8> },
     Finish,
 }
 
 struct Shared {
     queued_frames: AtomicUsize,
     frames_dropped: AtomicU64,
+    frames_failed: AtomicU64,
     failed: AtomicBool,
 }
 
@@ -139,6 +138,8 @@ struct Shared {
 #[derive(Clone)]
 pub struct RecordHandle {
     tx: Sender<Item>,
+    /// To the encoder threads; `None` tells one to stop.
+    frames: Sender<Option<RawFrame>>,
     shared: Arc<Shared>,
     max_frames: usize,
     wait_when_full: bool,
@@ -187,13 +188,16 @@ impl RecordHandle {
             std::thread::sleep(std::time::Duration::from_micros(200));
         }
         let n = (width * height * channels).min(data.len());
-        self.send(Item::Image {
+        let frame = RawFrame {
             t,
             width: width as u32,
             height: height as u32,
             channels: channels as u8,
             data: data[..n].to_vec(),
-        });
+        };
+        if self.frames.send(Some(frame)).is_err() {
+            self.shared.failed.store(true, Ordering::Relaxed);
+        }
         true
     }
 
@@ -374,6 +378,7 @@ pub fn annotations(t: f64, free: Option<&FreeSpace>, threat: Option<&Threat>) ->
 pub struct Recorder {
     handle: RecordHandle,
     thread: Option<JoinHandle<Result<RecordStats, RecordError>>>,
+    encoders: Vec<JoinHandle<()>>,
 }
 
 impl std::ops::Deref for Recorder {
@@ -394,9 +399,29 @@ impl Recorder {
         let shared = Arc::new(Shared {
             queued_frames: AtomicUsize::new(0),
             frames_dropped: AtomicU64::new(0),
+            frames_failed: AtomicU64::new(0),
             failed: AtomicBool::new(false),
         });
         let (tx, rx) = channel();
+        let (frames, frames_rx) = channel::<Option<RawFrame>>();
+        let frames_rx = Arc::new(std::sync::Mutex::new(frames_rx));
+        let format = opts.image_format;
+        let mut encoders = Vec::new();
+        for i in 0..opts.encoder_threads.max(1) {
+            let (rx, tx, sh) = (frames_rx.clone(), tx.clone(), shared.clone());
+            let spawned = std::thread::Builder::new()
+                .name(format!("mcap-encode-{i}"))
+                .spawn(move || encode_loop(format, &rx, &tx, &sh));
+            match spawned {
+                Ok(h) => encoders.push(h),
+                Err(source) => {
+                    return Err(RecordError::Create {
+                        path: "(encoder thread)".into(),
+                        source,
+                    })
+                }
+            }
+        }
         let max_frames = opts.max_queued_frames.max(1);
         let wait_when_full = opts.wait_when_full;
         let path = path.to_path_buf();
@@ -404,7 +429,7 @@ impl Recorder {
         let thread = std::thread::Builder::new()
             .name("mcap-writer".into())
             .spawn(move || {
-                let r = write_loop(file, &path, opts, metadata, rx, &sh);
+                let r = write_loop(file, &path, opts, metadata, rx);
                 if r.is_err() {
                     sh.failed.store(true, Ordering::Relaxed);
                 }
@@ -417,11 +442,13 @@ impl Recorder {
         Ok(Self {
             handle: RecordHandle {
                 tx,
+                frames,
                 shared,
                 max_frames,
                 wait_when_full,
             },
             thread: Some(thread),
+            encoders,
         })
     }
 
@@ -433,11 +460,53 @@ impl Recorder {
     /// Writes what is queued, the summary and footer, and closes the file. Messages sent
     /// through other handles after this call are not recorded.
     pub fn finish(mut self) -> Result<RecordStats, RecordError> {
+        self.stop_encoders();
         self.handle.send(Item::Finish);
         let thread = self.thread.take().ok_or(RecordError::WriterGone)?;
         let mut stats = thread.join().map_err(|_| RecordError::WriterGone)??;
         stats.frames_dropped = self.handle.frames_dropped();
+        stats.frames_failed += self.handle.shared.frames_failed.load(Ordering::Relaxed);
         Ok(stats)
+    }
+
+    /// Lets the encoders finish the frames queued before this, so they precede the footer.
+    fn stop_encoders(&mut self) {
+        for _ in &self.encoders {
+            let _ = self.handle.frames.send(None);
+        }
+        for e in self.encoders.drain(..) {
+            let _ = e.join();
+        }
+    }
+}
+
+/// An encoder thread: camera frames to the JSON of their Foxglove message, on to the writer.
+fn encode_loop(format: ImageFormat, rx: &std::sync::Mutex<Receiver<Option<RawFrame>>>, tx: &Sender<Item>, shared: &Shared) {
+    loop {
+        // A poisoned lock means another encoder panicked; stop too (frames then count as dropped).
+        let next = match rx.lock() {
+            Ok(r) => r.recv(),
+            Err(_) => return,
+        };
+        let Ok(Some(f)) = next else { return };
+        match encode_image(format, f.t, f.width, f.height, f.channels, &f.data) {
+            Ok(data) => {
+                if tx
+                    .send(Item::Bytes {
+                        topic: Topic::CameraImage,
+                        t: f.t,
+                        data,
+                    })
+                    .is_err()
+                {
+                    shared.failed.store(true, Ordering::Relaxed);
+                }
+            }
+            Err(_) => {
+                shared.frames_failed.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        shared.queued_frames.fetch_sub(1, Ordering::AcqRel);
     }
 }
 
@@ -445,6 +514,7 @@ impl Drop for Recorder {
     fn drop(&mut self) {
         // Not finished explicitly (an early return or unwinding): still close the file properly.
         if let Some(t) = self.thread.take() {
+            self.stop_encoders();
             self.handle.send(Item::Finish);
             let _ = t.join();
         }
@@ -504,17 +574,6 @@ impl Sink {
         Ok(())
     }
 
-    fn image(&mut self, t: f64, width: u32, height: u32, channels: u8, data: &[u8]) -> Result<(), RecordError> {
-        let encoded = match encode_image(self.image_format, t, width, height, channels, data) {
-            Ok(v) => v,
-            Err(_) => {
-                self.stats.frames_failed += 1;
-                return Ok(());
-            }
-        };
-        self.write(Topic::CameraImage, t, &encoded)
-    }
-
     fn flow(&mut self, input: &FlowInput) -> Result<(), RecordError> {
         let t = input.flow.t;
         self.write(Topic::PerceptionInput, t, &flow_input::encode(input))?;
@@ -535,7 +594,6 @@ fn write_loop(
     opts: RecordOptions,
     metadata: BTreeMap<String, String>,
     rx: Receiver<Item>,
-    shared: &Shared,
 ) -> Result<RecordStats, RecordError> {
     let compression = match opts.compression {
         Compression::Zstd => Some(mcap::Compression::Zstd),
@@ -571,17 +629,6 @@ fn write_loop(
     // Runs until Finish, or until every handle is gone.
     while let Ok(item) = rx.recv() {
         match item {
-            Item::Image {
-                t,
-                width,
-                height,
-                channels,
-                data,
-            } => {
-                let r = sink.image(t, width, height, channels, &data);
-                shared.queued_frames.fetch_sub(1, Ordering::AcqRel);
-                r?;
-            }
             Item::FlowInput(f) => sink.flow(&f)?,
             Item::Metadata { name, entries } => sink
                 .w
