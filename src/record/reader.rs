@@ -651,6 +651,35 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn random_byte_damage_is_an_error_or_a_cut_never_a_panic() {
+        let (b, n) = sample_file();
+        let mut rng = crate::sim::rng::Rng::new(5);
+        let (mut errors, mut cuts, mut clean) = (0, 0, 0);
+        for _ in 0..300 {
+            let mut bad = b.clone();
+            for _ in 0..1 + rng.index(4) {
+                let i = rng.index(bad.len());
+                bad[i] = rng.index(256) as u8;
+            }
+            match scan("damaged.mcap", &bad, |_| ControlFlow::Continue(())) {
+                Err(ReadError::Corrupt { offset, .. }) => {
+                    assert!(offset < bad.len() as u64);
+                    errors += 1;
+                }
+                Err(ReadError::NotMcap { .. }) => errors += 1, // the magic was hit
+                Err(e) => panic!("unexpected error kind: {e}"),
+                Ok(s) if s.truncated.is_some() => cuts += 1,
+                Ok(s) => {
+                    assert!(s.messages <= n);
+                    clean += 1
+                }
+            }
+        }
+        // Most damage lands in compressed chunks, whose CRC catches it.
+        assert!(errors > 100, "{errors} errors, {cuts} cuts, {clean} unnoticed (index records)");
+    }
+
+    #[test]
     fn not_mcap_and_empty_are_named() {
         assert!(matches!(count(b""), Err(ReadError::Empty { .. })));
         let e = count(b"PK\x03\x04 this is a zip").err().unwrap();
