@@ -13,6 +13,7 @@
 //! - [`bench`]: the benchmark suite over seeds and methods.
 //! - [`link`]: ArduCopter Guided over MAVLink 2: codec, sans-I/O session, safety guard, I/O edge.
 //! - [`app`]: the real-time driver of `fly` and `sitl` (tokio; camera and inference threads).
+//! - [`record`]: MCAP flight recorder (Foxglove schemas), reader and `replay --info`.
 //!
 //! Perception, control and the simulator core are pure: inputs and `now` in, outputs out.
 
@@ -25,4 +26,5 @@ pub mod flow;
 pub mod geometry;
 pub mod link;
 pub mod perception;
+pub mod record;
 pub mod sim;

@@ -57,7 +57,10 @@ fn bytes_on_the_wire(msgs: &[MavMessage]) -> Vec<Vec<u8>> {
 }
 
 fn decode_with_pymavlink(frames: &[Vec<u8>]) -> Vec<Value> {
-    let mut child = Proc::new("python3")
+    // The test peers live in .venv (scripts/setup-debian.sh); a python3 with pymavlink also does.
+    let venv = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let python = if venv.exists() { venv } else { "python3".into() };
+    let mut child = Proc::new(python)
         .arg("-c")
         .arg(DECODE)
         .stdin(Stdio::piped())
