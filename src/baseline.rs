@@ -12,9 +12,66 @@ use crate::control::setpoint::{Setpoint, SetpointFrame, Yaw};
 use crate::control::{Geofence, Goal, VehicleState};
 use crate::sim::render::Frame;
 use nalgebra::{Point3, Vector3};
+use std::collections::HashMap;
 
 /// Pixel stride when turning a depth image into points.
 const STRIDE: usize = 3;
+
+/// Short-term memory of the static points seen, one per voxel of this size: the camera sees 80
+/// degrees, so what the vehicle passes or flies beside has left the image but is still there.
+const VOXEL_M: f64 = 0.1;
+
+/// A remembered voxel is cleared when the current depth at its pixel is this much farther (it
+/// has been seen through: a moving object that left, or a mistaken point).
+const SEE_THROUGH_M: f64 = 0.3;
+
+/// Points lower than this are the floor (or what lies on it).
+const FLOOR_POINT_MAX_ALT_M: f64 = 0.25;
+
+#[derive(Default)]
+struct PointMemory {
+    voxels: HashMap<[i32; 3], (f64, Point3<f64>)>,
+}
+
+impl PointMemory {
+    fn key(p: &Point3<f64>) -> [i32; 3] {
+        [
+            (p.x / VOXEL_M).floor() as i32,
+            (p.y / VOXEL_M).floor() as i32,
+            (p.z / VOXEL_M).floor() as i32,
+        ]
+    }
+
+    /// Clear what the frame sees through, add its static points, forget what is older than
+    /// `keep_s` or farther than `range_m` from `origin`.
+    fn update(&mut self, frame: &Frame, pts: &[Point3<f64>], moving: &[bool], origin: &Point3<f64>, keep_s: f64, range_m: f64) {
+        let k = &frame.intrinsics;
+        let rot_inv = frame.pose.rot_world_from_camera().inverse();
+        self.voxels.retain(|_, (t, p)| {
+            if frame.t - *t > keep_s || (*p - origin).norm() > range_m {
+                return false;
+            }
+            let pc = rot_inv * (*p - frame.pose.position_ned_m);
+            let Some(px) = k.project(&pc) else { return true };
+            if px.x < 0.0 || px.y < 0.0 || px.x >= k.width as f64 || px.y >= k.height as f64 {
+                return true;
+            }
+            let z = frame.depth[px.y as usize * k.width + px.x as usize] as f64;
+            // Nearer or equal: still there, or hidden behind something nearer.
+            z <= pc.z + SEE_THROUGH_M || z.is_nan()
+        });
+        for (p, m) in pts.iter().zip(moving) {
+            // The floor is left to the altitude band (and the geofence), not remembered.
+            if !m && -p.z >= FLOOR_POINT_MAX_ALT_M && (p - origin).norm() <= range_m {
+                self.voxels.insert(Self::key(p), (frame.t, *p));
+            }
+        }
+    }
+
+    fn points(&self) -> impl Iterator<Item = &Point3<f64>> {
+        self.voxels.values().map(|(_, p)| p)
+    }
+}
 
 pub struct DepthPlanner {
     cfg: BaselineConfig,
@@ -23,6 +80,7 @@ pub struct DepthPlanner {
     planned_at: f64,
     prev: Option<Frame>,
     prev_moving: Option<(f64, Point3<f64>)>,
+    memory: PointMemory,
 }
 
 impl DepthPlanner {
@@ -34,6 +92,7 @@ impl DepthPlanner {
             planned_at: f64::NEG_INFINITY,
             prev: None,
             prev_moving: None,
+            memory: PointMemory::default(),
         }
     }
 
@@ -55,14 +114,18 @@ impl DepthPlanner {
         out
     }
 
-    /// Centroid of points that were not there in the previous frame (moved into view).
-    fn moving_centroid(&self, pts: &[Point3<f64>]) -> Option<Point3<f64>> {
-        let prev = self.prev.as_ref()?;
+    /// Which points were not there in the previous frame (moved into view), and their
+    /// centroid when there are enough of them.
+    fn moving_points(&self, pts: &[Point3<f64>]) -> (Vec<bool>, Option<Point3<f64>>) {
+        let mut mask = vec![false; pts.len()];
+        let Some(prev) = self.prev.as_ref() else {
+            return (mask, None);
+        };
         let k = &prev.intrinsics;
         let rot_inv = prev.pose.rot_world_from_camera().inverse();
         let mut sum = Vector3::zeros();
         let mut n = 0usize;
-        for q in pts {
+        for (q, m) in pts.iter().zip(mask.iter_mut()) {
             let pc = rot_inv * (q - prev.pose.position_ned_m);
             let Some(px) = k.project(&pc) else { continue };
             if px.x < 0.0 || px.y < 0.0 || px.x >= k.width as f64 || px.y >= k.height as f64 {
@@ -80,9 +143,11 @@ impl DepthPlanner {
             if zp > pc.z + self.cfg.motion_tolerance_m + 0.05 * pc.z {
                 sum += q.coords;
                 n += 1;
+                *m = true;
             }
         }
-        (n >= 3).then(|| Point3::from(sum / n as f64))
+        let centroid = (n >= 3).then(|| Point3::from(sum / n as f64));
+        (mask, centroid)
     }
 
     /// Plan from a new depth frame (delivered after the perception latency).
@@ -90,7 +155,11 @@ impl DepthPlanner {
         let pts = Self::points(&frame);
         let o = state.position_ned_m;
         // Moving obstacles.
-        let moving = self.moving_centroid(&pts);
+        let (moving_mask, moving) = self.moving_points(&pts);
+        self.memory
+            .update(&frame, &pts, &moving_mask, &o, self.cfg.memory_s, self.cfg.horizon_m + 1.0);
+        let map: Vec<Point3<f64>> = self.memory.points().copied().collect();
+        tracing::trace!(t = now, points = pts.len(), remembered = map.len(), "baseline map");
         if let (Some(c), Some((t0, c0))) = (moving, self.prev_moving) {
             let dtm = frame.t - t0;
             if dtm > 1e-6 {
@@ -123,7 +192,15 @@ impl DepthPlanner {
                     let e2 = vel_at.cross(&e1).normalize();
                     let h = std::f64::consts::FRAC_1_SQRT_2;
                     let cands = [e1, (e1 + e2) * h, (e1 - e2) * h, e2, -e2, -e1];
-                    let d = dodge.choose_ned(&cands, state, fence);
+                    // Directions whose path keeps clear of the remembered static points first.
+                    let clear = |c: &Vector3<f64>| {
+                        let (carried, end) = dodge.sweep(state, c);
+                        let r = self.cfg.safety_radius_m + self.cfg.dodge_clearance_m;
+                        map.iter()
+                            .all(|q| segment_distance(q, &o, &carried) > r && segment_distance(q, &carried, &end) > r)
+                    };
+                    let open: Vec<bool> = cands.iter().map(clear).collect();
+                    let d = dodge.choose(&cands, &open, state, fence);
                     tracing::debug!(t = now, tca, miss = miss.norm(), "baseline dodge");
                     dodge.start_ned(now, d);
                 }
@@ -139,6 +216,14 @@ impl DepthPlanner {
         let goal_dir = Vector3::new(self.goal.heading_rad.cos(), self.goal.heading_rad.sin(), 0.0);
         let mut best: Option<(f64, Vector3<f64>, f64)> = None;
         let c = &self.cfg;
+        // What the swept sphere can meet within the horizon, relative to the vehicle.
+        let reach = h.max(c.clearance_length_m) + rs;
+        let near: Vec<(Vector3<f64>, f64)> = map
+            .iter()
+            .map(|q| q - o)
+            .map(|r| (r, r.norm_squared()))
+            .filter(|(_, n2)| *n2 <= reach * reach)
+            .collect();
         let steps = |span: f64| (span / c.search_step_deg).floor() as i32;
         let (ny, np) = (steps(c.search_yaw_deg), steps(c.search_pitch_deg));
         for iy in -ny..=ny {
@@ -149,13 +234,12 @@ impl DepthPlanner {
                 let d = Vector3::new(hd.x * pitch.cos(), hd.y * pitch.cos(), -pitch.sin());
                 let mut free = h;
                 let mut clearance = c.clearance_cap_m;
-                for q in &pts {
-                    let rel = q - o;
+                for (rel, n2) in &near {
                     let s = rel.dot(&d);
                     if s <= 0.0 || (s - rs > free && s > c.clearance_length_m) {
                         continue;
                     }
-                    let perp2 = (rel.norm_squared() - s * s).max(0.0);
+                    let perp2 = (n2 - s * s).max(0.0);
                     if s <= c.clearance_length_m {
                         clearance = clearance.min(perp2.sqrt());
                     }
@@ -180,7 +264,9 @@ impl DepthPlanner {
         let (_, d, free) = best.expect("candidates");
         let speed = self.cfg.cruise_speed_m_s * ((free - 0.2) / 1.0).clamp(0.15, 1.0);
         let mut v = d * speed;
-        // Potential-field repulsion from the nearest point, if it is close.
+        // Potential-field repulsion from the nearest point in view, if it is close. (Not from
+        // remembered points: in a narrow gap the edge beside the vehicle would push it into the
+        // other; the swept-sphere search above keeps it between them.)
         let d0 = self.cfg.repulsion_distance_m;
         if let Some(q) = pts
             .iter()
@@ -208,6 +294,13 @@ impl DepthPlanner {
         }
         Setpoint::velocity(now, SetpointFrame::LocalNed, self.velocity, Yaw::Angle(self.goal.heading_rad))
     }
+}
+
+/// Distance from `q` to the segment from `a` to `b`.
+fn segment_distance(q: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+    let ab = b - a;
+    let t = ((q - a).dot(&ab) / ab.norm_squared().max(1e-12)).clamp(0.0, 1.0);
+    (q - (a + ab * t)).norm()
 }
 
 fn fence_height(f: &Geofence) -> f64 {

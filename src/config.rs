@@ -135,6 +135,9 @@ pub struct DetectorConfig {
     /// Pixels this close to the image edge (fraction of the width) are ignored: flow there
     /// leaves the image and its uncertainty says nothing about motion.
     pub ignore_border_fraction: f64,
+    /// Static points are taken to be at least this far: flow along the static epipolar
+    /// direction beyond what such a point makes (or against it) counts as independent motion.
+    pub min_static_depth_m: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -249,6 +252,12 @@ pub struct BaselineConfig {
     /// Dodge when a moving object's predicted miss distance is below this.
     pub dodge_miss_distance_m: f64,
     pub dodge_time_to_contact_s: f64,
+    /// Dodge directions whose path passes a remembered static point closer than
+    /// `safety_radius_m` plus this come last.
+    pub dodge_clearance_m: f64,
+    /// Static points seen are remembered this long (and while within the horizon plus 1 m), so
+    /// what leaves the 80-degree image beside the vehicle still counts.
+    pub memory_s: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -446,6 +455,7 @@ impl Config {
         range("detector.consecutive_frames", d.consecutive_frames as f64, 1.0, 10.0)?;
         pos("detector.max_jump_norm", d.max_jump_norm)?;
         range("detector.ignore_border_fraction", d.ignore_border_fraction, 0.0, 0.4)?;
+        pos("detector.min_static_depth_m", d.min_static_depth_m)?;
         let n = &self.navigator;
         nonneg("navigator.explore_speed_x_m_s", n.explore_speed_x_m_s)?;
         nonneg("navigator.explore_speed_y_m_s", n.explore_speed_y_m_s)?;
@@ -516,6 +526,8 @@ impl Config {
         pos("baseline.motion_tolerance_m", b.motion_tolerance_m)?;
         pos("baseline.dodge_miss_distance_m", b.dodge_miss_distance_m)?;
         pos("baseline.dodge_time_to_contact_s", b.dodge_time_to_contact_s)?;
+        nonneg("baseline.dodge_clearance_m", b.dodge_clearance_m)?;
+        nonneg("baseline.memory_s", b.memory_s)?;
         let l = &self.link;
         if let Err(e) = crate::link::Address::parse(&l.connection) {
             return Err(ConfigError::Invalid {

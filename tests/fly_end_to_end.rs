@@ -112,7 +112,7 @@ fn static_scene_has_no_independent_flow_while_the_airframe_tilts() {
         if truth.out_of_view[i] || truth.occluded[i] {
             continue;
         }
-        let res = independent_flow(&flow, &k, &ego, i);
+        let res = independent_flow(&flow, &k, &ego, Config::default_config().detector.min_static_depth_m, i);
         worst = worst.max(res[0].hypot(res[1]));
         biggest = biggest.max(flow.magnitude(i) as f64);
     }

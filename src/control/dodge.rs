@@ -7,7 +7,7 @@ use super::{Geofence, VehicleState};
 use crate::config::DodgeConfig;
 use crate::perception::detector::Threat;
 use crate::perception::free_space::{sector_of, SECTORS};
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Point3, Vector2, Vector3};
 
 /// Unit dodge direction in the image plane (camera x right, y down) for an obstacle at image
 /// position `centre` moving with image velocity `motion`.
@@ -98,21 +98,21 @@ impl DodgePlanner {
         self.choose(&candidates, &open, state, fence)
     }
 
-    /// The first of `candidates` (in preference order, NED unit vectors) whose manoeuvre ends at
-    /// least `boundary_margin_m` inside the geofence; if none does, the one ending deepest inside.
-    pub fn choose_ned(&self, candidates: &[Vector3<f64>], state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
-        self.choose(candidates, &vec![true; candidates.len()], state, fence)
-    }
-
-    /// [`Self::choose_ned`], preferring candidates marked `open` among those that keep the
-    /// margin.
-    fn choose(&self, candidates: &[Vector3<f64>], open: &[bool], state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
+    /// The path of a manoeuvre in `direction` (NED unit vector): where the present speed
+    /// carries the vehicle while it reacts and reverses, and where the push then ends.
+    pub fn sweep(&self, state: &VehicleState, direction: &Vector3<f64>) -> (Point3<f64>, Point3<f64>) {
         // Push at constant acceleration, then brake roughly linearly to rest.
         let reach = 0.5 * self.cfg.accel_m_s2 * self.cfg.duration_s * (self.cfg.duration_s + self.cfg.brake_s);
-        // Where the present speed carries the vehicle while it reacts and then reverses.
         let speed = state.velocity_ned_m_s.norm();
-        let carry = state.velocity_ned_m_s * (self.cfg.reaction_s + speed / (2.0 * self.cfg.accel_m_s2));
-        let margin = |v: &Vector3<f64>| fence.margin(&(state.position_ned_m + carry + v * reach));
+        let carried = state.position_ned_m + state.velocity_ned_m_s * (self.cfg.reaction_s + speed / (2.0 * self.cfg.accel_m_s2));
+        (carried, carried + direction * reach)
+    }
+
+    /// The first of `candidates` (in preference order, NED unit vectors) marked `open` whose
+    /// manoeuvre ends at least `boundary_margin_m` inside the geofence; else the first that
+    /// keeps the margin; if none does, the one ending deepest inside.
+    pub fn choose(&self, candidates: &[Vector3<f64>], open: &[bool], state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
+        let margin = |v: &Vector3<f64>| fence.margin(&self.sweep(state, v).1);
         let keeps = |c: &Vector3<f64>| margin(c) >= self.cfg.boundary_margin_m;
         if let Some((c, _)) = candidates.iter().zip(open).find(|(c, o)| **o && keeps(c)) {
             return *c;

@@ -36,10 +36,13 @@ pub struct Candidate {
     pub bbox_px: [usize; 4],
 }
 
-/// Find the largest blob of high-flow, high-uncertainty pixels in one flow field.
 /// The flow at pixel `i` that the static scene cannot explain, pixels: gyro rotation removed,
-/// then the component along the static epipolar direction.
-pub fn independent_flow(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, i: usize) -> [f64; 2] {
+/// then what a static point at least `min_static_depth_m` away can make along the static
+/// epipolar direction. A static point flows away from the focus of expansion, at most
+/// `|e| / min_static_depth_m` (e = (x Vz - Vx, y Vz - Vy)); flow toward it, or faster, is the
+/// rim of something coming closer faster than the vehicle flies: a ball thrown head-on, which
+/// keeps its bearing and only grows in the image.
+pub fn independent_flow(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, min_static_depth_m: f64, i: usize) -> [f64; 2] {
     let w = flow.width;
     let n = k.normalise((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
     let [u, v] = ego.derotate(
@@ -57,14 +60,20 @@ pub fn independent_flow(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, i: us
         return [u, v];
     }
     let along = (u * ex + v * ey) / el;
-    [u - along * ex / el, v - along * ey / el]
+    let static_max = el / min_static_depth_m * k.fx * flow.dt_s;
+    let excess = if along < 0.0 { along } else { (along - static_max).max(0.0) };
+    let keep = along - excess;
+    [u - keep * ex / el, v - keep * ey / el]
 }
 
+/// Find the largest blob of high-flow, high-uncertainty pixels in one flow field.
 pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Option<Candidate> {
     let (w, h) = (flow.width, flow.height);
     let thresh_px = cfg.min_flow_rad_s * k.fx * flow.dt_s;
     let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
-    let indep: Vec<[f64; 2]> = (0..w * h).map(|i| independent_flow(flow, k, ego, i)).collect();
+    let indep: Vec<[f64; 2]> = (0..w * h)
+        .map(|i| independent_flow(flow, k, ego, cfg.min_static_depth_m, i))
+        .collect();
     let hot: Vec<bool> = (0..w * h)
         .map(|i| {
             let (c, r) = (i % w, i / w);
@@ -239,19 +248,73 @@ mod tests {
         let cfg = Config::default_config();
         let k = Intrinsics::from_hfov(160, 120, 80.0);
         let mut f = flow_with_blob(0.0, None);
+        // 4 px in 1/15 s: a static point 0.48 m away.
         for r in 55..65 {
             for c in 95..105 {
-                f.u[r * 160 + c] = -15.0;
+                f.u[r * 160 + c] = -4.0;
                 f.sigma_u[r * 160 + c] = 3.0;
             }
         }
+        assert!(4.0 > cfg.detector.min_flow_rad_s * k.fx / 15.0, "large flow");
         assert!(candidate(&f, &k, &EGO, &cfg.detector).is_none());
+        // Three times as fast: nearer than any static point is taken to be (0.16 m), so it moves.
+        for r in 55..65 {
+            for c in 95..105 {
+                f.u[r * 160 + c] = -12.0;
+            }
+        }
+        assert!(candidate(&f, &k, &EGO, &cfg.detector).is_some());
+        for r in 55..65 {
+            for c in 95..105 {
+                f.u[r * 160 + c] = -4.0;
+            }
+        }
         // The same blob with the camera at rest is unexplained motion.
         let still = EgoMotion {
             velocity_cam_m_s: Vector3::zeros(),
             ..EGO
         };
         assert!(candidate(&f, &k, &still, &cfg.detector).is_some());
+    }
+
+    #[test]
+    fn a_ball_thrown_head_on_is_a_threat() {
+        // Flying forward at 1 m/s; a ball on a collision course keeps its bearing (right of
+        // the focus of expansion) and only grows: its uncertain rim flows out from its own
+        // centre, on the near side toward the focus of expansion, where no static point flows.
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let fwd = EgoMotion {
+            velocity_cam_m_s: Vector3::new(0.0, 0.0, 1.0),
+            omega_cam_rad_s: Vector3::zeros(),
+        };
+        let (w, h) = (160usize, 120usize);
+        let mut f = flow_with_blob(0.0, None);
+        let (cx, cy) = (110.0, 60.0);
+        for r in 0..h {
+            for c in 0..w {
+                let i = r * w + c;
+                let (px, py) = (c as f64 + 0.5, r as f64 + 0.5);
+                // Static background at 3 m.
+                let n = k.normalise(px, py);
+                f.u[i] = (n.x / 3.0 * k.fx / 15.0) as f32;
+                f.v[i] = (n.y / 3.0 * k.fy / 15.0) as f32;
+                f.sigma_u[i] = 0.1;
+                let (dx, dy) = (px - cx, py - cy);
+                let rho = dx.hypot(dy);
+                if (6.0..9.0).contains(&rho) {
+                    f.u[i] = (3.0 * dx / rho) as f32;
+                    f.v[i] = (3.0 * dy / rho) as f32;
+                    f.sigma_u[i] = 3.0;
+                }
+            }
+        }
+        let c = candidate(&f, &k, &fwd, &cfg.detector).expect("the looming rim is independent motion");
+        assert!(c.centre.x > 0.2, "{:?}", c.centre);
+        // The rim's side facing the focus of expansion is in the blob: its flow lies along the
+        // static direction, but the wrong way round. (Across-only flow would leave the blob two
+        // arcs above and below the ball, within 5 px of its centre column.)
+        assert!((c.bbox_px[0] as f64) <= cx - 7.0, "{:?}", c.bbox_px);
     }
 
     #[test]

@@ -291,7 +291,7 @@ pub fn run_recorded(
                             omega_cam_rad_s: camera_angular_velocity(&prev.pose, &frame.pose, dtf),
                         };
                         if tracing::enabled!(tracing::Level::DEBUG) {
-                            debug_dynamic(&scene, prev, &flow, &intr, &ego);
+                            debug_dynamic(&scene, prev, &flow, &intr, &ego, cfg.detector.min_static_depth_m);
                         }
                         if let Some(rec) = rec {
                             rec.perception_input(FlowInput {
@@ -430,14 +430,14 @@ fn error_result(s: &Scenario, m: Method, message: String) -> RunResult {
 
 /// Debug log: how moving and static objects look to the detector (flow the static scene cannot
 /// explain, rad/s, and uncertainty), to tune its thresholds.
-fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion) {
+fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, min_static_depth_m: f64) {
     let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
     for (i, &o) in frame.object.iter().enumerate() {
         if o == u16::MAX {
             continue;
         }
         let j = usize::from(scene.objects[o as usize].category == Category::Dynamic);
-        let r = crate::perception::detector::independent_flow(flow, k, ego, i);
+        let r = crate::perception::detector::independent_flow(flow, k, ego, min_static_depth_m, i);
         let m = r[0].hypot(r[1]) / k.fx / flow.dt_s;
         let s = &mut stats[j];
         s.0 += 1;

@@ -125,7 +125,9 @@ pub struct Throw {
     /// Launch point [x, y, h].
     pub from: [f64; 3],
     pub speed_m_s: f64,
-    /// Thrown when the vehicle comes this close to the launch point (never once it has passed).
+    /// Thrown when the vehicle comes this close to the launch point, or earlier when the launch
+    /// point is about to leave a forward camera's view (see `scene::THROW_LATEST_BEARING_DEG`);
+    /// never once the vehicle has passed it.
     pub trigger_distance_m: f64,
     pub texture: Texture,
 }

@@ -81,6 +81,24 @@ pub struct Scene {
 
 const PARKED: f64 = -1.0e4;
 
+/// A thrower throws when the vehicle comes within the trigger distance, or earlier, when the
+/// launch point is about to leave the view of a camera facing along the corridor: as people
+/// throw at a drone flying toward them, never from beside it.
+pub const THROW_LATEST_BEARING_DEG: f64 = 30.0;
+/// ... but not from farther than this.
+pub const THROW_MAX_DISTANCE_M: f64 = 6.0;
+
+/// Whether a throw from `offset` (launch point minus vehicle position, corridor frame, x along
+/// the corridor) is due.
+fn throw_due(offset: &Vector3<f64>, trigger_distance_m: f64) -> bool {
+    let d = offset.norm();
+    if d <= trigger_distance_m {
+        return true;
+    }
+    let bearing = (offset.x / d.max(1e-9)).clamp(-1.0, 1.0).acos().to_degrees();
+    d <= THROW_MAX_DISTANCE_M && bearing >= THROW_LATEST_BEARING_DEG
+}
+
 impl Scene {
     pub fn from_scenario(s: &Scenario) -> Self {
         let c = &s.corridor;
@@ -211,7 +229,7 @@ impl Scene {
         let g = Vector3::new(0.0, 0.0, GRAVITY_M_S2);
         for th in &mut self.throws {
             let from = Point3::new(th.spec.from[0], th.spec.from[1], -th.spec.from[2]);
-            if th.launched.is_none() && (from - vehicle_p).norm() <= th.spec.trigger_distance_m && vehicle_p.x < from.x {
+            if th.launched.is_none() && vehicle_p.x < from.x && throw_due(&(from - vehicle_p), th.spec.trigger_distance_m) {
                 let mut target = *vehicle_p;
                 let mut flight = (target - from).norm() / th.spec.speed_m_s;
                 for _ in 0..3 {
@@ -495,6 +513,19 @@ impl Texture {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn throws_come_from_in_front_of_the_vehicle() {
+        // Ahead on the axis: only at the trigger distance.
+        assert!(!throw_due(&Vector3::new(2.0, 0.0, 0.0), 1.5));
+        assert!(throw_due(&Vector3::new(1.4, 0.0, 0.0), 1.5));
+        // 1.2 m to the side: thrown once 30 degrees off the axis, well before the vehicle is
+        // within 1.5 m (when the launch point would be 50 degrees off, out of the image).
+        assert!(!throw_due(&Vector3::new(2.2, 1.2, 0.0), 1.5), "28.6 degrees");
+        assert!(throw_due(&Vector3::new(2.0, 1.2, 0.0), 1.5), "31 degrees");
+        // Not from farther than the maximum distance.
+        assert!(!throw_due(&Vector3::new(5.0, 4.0, 0.0), 1.5));
+    }
 
     #[test]
     fn ray_hits_and_distances_agree() {
