@@ -60,13 +60,8 @@ enum Cmd {
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
-        /// Record the flight to this MCAP file (camera, flow, percepts, decisions, setpoints,
-        /// vehicle pose; config in its metadata). Open it in Foxglove, or `minnav replay` it.
-        #[arg(long, value_name = "FILE.mcap")]
-        record: Option<PathBuf>,
-        /// How --record stores camera frames: png (lossless), jpeg (smallest) or raw.
-        #[arg(long, value_enum, default_value_t = ImageFormat::Png, requires = "record")]
-        image_format: ImageFormat,
+        #[command(flatten)]
+        rec: RecordArgs,
     },
     /// Replay a recording through the same core and compare its decisions with the recorded
     /// ones (exit status 1 if any differs), or summarise it with --info.
@@ -106,7 +101,7 @@ enum Cmd {
         /// Perception inputs per second (flow field at the simulator's render size).
         #[arg(long, default_value_t = 20.0)]
         perception_hz: f64,
-        #[arg(long, value_enum, default_value_t = ImageFormat::Png)]
+        #[arg(long, value_enum, default_value_t = ImageFormat::Jpeg)]
         image_format: ImageFormat,
         #[arg(long, value_enum, default_value_t = Compression::Zstd)]
         compression: Compression,
@@ -155,6 +150,8 @@ enum Cmd {
         /// Play a video file camera in a loop (bench tests); otherwise its end is a camera stall.
         #[arg(long)]
         loop_video: bool,
+        #[command(flatten)]
+        rec: RecordArgs,
     },
     /// The onboard app against an autopilot (ArduPilot SITL or the test double) with the
     /// simulator's renderer as the camera, drawing the scenario at the reported pose. Prints
@@ -177,6 +174,8 @@ enum Cmd {
         /// 45 s from boot for its position estimate and takeoff).
         #[arg(long, default_value_t = 120.0)]
         wait_s: f64,
+        #[command(flatten)]
+        rec: RecordArgs,
     },
     /// Latency of the onboard app beyond inference at the camera resolution: frame conversion,
     /// flow field -> setpoint written (UDP), and the dodge path alone.
@@ -206,6 +205,48 @@ enum Cmd {
         #[arg(long = "fault")]
         faults: Vec<String>,
     },
+}
+
+/// `--record` and `--image-format`, the same on `sim`, `fly` and `sitl`.
+#[derive(clap::Args)]
+struct RecordArgs {
+    /// Record the flight to this MCAP file: camera frames, flow and uncertainty images,
+    /// percepts (as image annotations and JSON), navigator state, decisions and every setpoint,
+    /// vehicle pose; on `fly` and `sitl` also every MAVLink frame in and out (raw and decoded);
+    /// config and model hash in its metadata. Open it in Foxglove, or `minnav replay` it.
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
+    /// How --record stores camera frames: jpeg (smallest, fastest to encode), png (lossless)
+    /// or raw.
+    #[arg(long, value_enum, default_value_t = ImageFormat::Jpeg, requires = "record")]
+    image_format: ImageFormat,
+}
+
+impl RecordArgs {
+    /// The `minnav` metadata record of this run: config, command line, flow estimator, and
+    /// `extra` (scenario, method).
+    fn metadata(&self, cfg: &Config, flow: &str, extra: &[(&str, String)]) -> BTreeMap<String, String> {
+        let command = std::env::args().collect::<Vec<_>>().join(" ");
+        let mut m = minnav::record::flight_metadata(cfg, &command, flow, None);
+        for (k, v) in extra {
+            m.insert(k.to_string(), v.clone());
+        }
+        m
+    }
+
+    /// For `fly` and `sitl`.
+    fn app(&self, cfg: &Config, flow: FlowKind, extra: &[(&str, String)]) -> Option<minnav::app::RecordTo> {
+        let path = self.record.clone()?;
+        Some(minnav::app::RecordTo {
+            path,
+            image_format: self.image_format,
+            metadata: self.metadata(cfg, &flow_name(flow), extra),
+        })
+    }
+}
+
+fn flow_name(flow: FlowKind) -> String {
+    format!("{flow:?}").to_lowercase()
 }
 
 fn parse_seeds(s: &str) -> Result<std::ops::Range<u64>> {
@@ -247,8 +288,7 @@ fn main() -> Result<()> {
             plot,
             frames,
             json,
-            record,
-            image_format,
+            rec,
         } => {
             let sc = match scenario {
                 Some(p) => Scenario::load(&p)?,
@@ -262,18 +302,17 @@ fn main() -> Result<()> {
                     explore: !no_explore,
                 }
             };
+            let record = rec.record.clone();
             let recorder = match &record {
                 Some(p) => {
-                    let flow_name = match method {
-                        Method::MinNav { flow, .. } => format!("{flow:?}").to_lowercase(),
+                    let flow = match method {
+                        Method::MinNav { flow, .. } => flow_name(flow),
                         Method::DepthBaseline => "none (depth baseline)".into(),
                     };
-                    let mut meta = minnav::record::flight_metadata(&cfg, &std::env::args().collect::<Vec<_>>().join(" "), &flow_name, None);
-                    meta.insert("scenario".into(), sc.to_toml());
-                    meta.insert("method".into(), method.name());
+                    let meta = rec.metadata(&cfg, &flow, &[("scenario", sc.to_toml()), ("method", method.name())]);
                     // Virtual time: wait for the writer rather than drop frames.
                     let opts = RecordOptions {
-                        image_format,
+                        image_format: rec.image_format,
                         wait_when_full: true,
                         ..RecordOptions::default()
                     };
@@ -321,13 +360,7 @@ fn main() -> Result<()> {
                 println!("dodges: {}, iterations: {}, frames: {}", res.dodges, res.iterations, res.frames);
                 println!("plot: {}", plot.display());
                 if let (Some(p), Some(st)) = (&record, &rec_stats) {
-                    println!(
-                        "recording: {} ({} bytes, {} messages, {} camera frames dropped)",
-                        p.display(),
-                        st.bytes,
-                        st.total_messages(),
-                        st.frames_dropped
-                    );
+                    println!("{}", st.describe(p));
                 }
             }
         }
@@ -483,6 +516,7 @@ fn main() -> Result<()> {
             connection,
             camera,
             loop_video,
+            rec,
         } => {
             let mut cfg = cfg.clone();
             if let Some(c) = connection {
@@ -492,11 +526,13 @@ fn main() -> Result<()> {
                 cfg.fly.camera_source = c;
             }
             cfg.validate()?;
+            let record = rec.app(&cfg, cfg.fly.flow, &[("camera_source", cfg.fly.camera_source.clone())]);
             let s = minnav::app::fly(
                 &cfg,
                 minnav::app::FlyOptions {
                     arm_and_takeoff,
                     loop_video,
+                    record,
                 },
             )?;
             minnav::app::report(&s);
@@ -508,6 +544,7 @@ fn main() -> Result<()> {
             connection,
             flow,
             wait_s,
+            rec,
         } => {
             let mut cfg = cfg.clone();
             if let Some(c) = connection {
@@ -528,6 +565,7 @@ fn main() -> Result<()> {
                     arm_and_takeoff,
                     flow,
                     wait_s,
+                    record: rec.app(&cfg, flow, &[("scenario", sc.to_toml())]),
                 },
             )?;
             minnav::app::report(&s);

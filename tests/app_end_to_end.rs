@@ -1,11 +1,17 @@
 //! End to end: the real `minnav` binary (`fly`, `sitl`) against the autopilot test double
-//! (`minnav autopilot-double`) over real UDP sockets, in real time.
+//! (`minnav autopilot-double`) over real UDP sockets, in real time; recorded runs read back
+//! and replayed.
 
+use mavlink::Message;
+use minnav::link::codec::MavMessage;
+use minnav::record::{Recording, Topic};
 use opencv::core::{Mat, Scalar, Size, CV_8UC3};
 use opencv::prelude::*;
 use opencv::videoio;
+use std::collections::BTreeMap;
 use std::io::Read;
 use std::net::UdpSocket;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -101,6 +107,7 @@ fn sitl_against_the_double_flies_past_a_tree_to_success() {
          obstacles = [ { shape = \"tree\", x_m = 2.5, y_m = 0.1, radius_m = 0.25, height_m = 3.65, texture = \"bark\" } ]\n",
     )
     .unwrap();
+    let recording = dir.join("sitl.mcap");
     let port = free_udp_port();
     let d = double(port, 90.0, &[]);
     std::thread::sleep(Duration::from_millis(300));
@@ -113,6 +120,8 @@ fn sitl_against_the_double_flies_past_a_tree_to_success() {
             "--arm-and-takeoff",
             "--wait-s",
             "30",
+            "--record",
+            recording.to_str().unwrap(),
         ])
         .args(["--connection", &format!("udpout:127.0.0.1:{port}")])
         .output()
@@ -124,11 +133,132 @@ fn sitl_against_the_double_flies_past_a_tree_to_success() {
     assert!(out.status.success(), "sitl failed after {:?}: {stdout}", t0.elapsed());
     assert!(stdout.lines().any(|l| l == "success"), "{stdout}");
     assert!(stdout.contains("latency capture->setpoint written"), "{stdout}");
+    let r = check_recording(&recording, &stdout);
+    assert!(
+        r.metadata["minnav"]["scenario"].contains("short-tree"),
+        "the scenario is in the metadata"
+    );
+    replays_identically(&recording);
+}
+
+/// A number after `prefix` in one of `out`'s lines (up to the next comma or space).
+fn number_after(out: &str, prefix: &str) -> u64 {
+    out.lines()
+        .find_map(|l| l.split(prefix).nth(1))
+        .and_then(|l| l.split([',', ' ']).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no {prefix:?} in {out}"))
+}
+
+/// One recorded MAVLink frame: exactly one CRC-valid frame, decoded.
+fn decode_frame(data: &[u8]) -> MavMessage {
+    let len = match data.first() {
+        Some(0xFD) => 12 + usize::from(data[1]) + if data[2] & 1 == 1 { 13 } else { 0 },
+        Some(0xFE) => 8 + usize::from(data[1]),
+        other => panic!("not a MAVLink frame: starts with {other:?}"),
+    };
+    assert_eq!(data.len(), len, "one whole frame");
+    let (_, msg) = mavlink::MavlinkReader::new(data)
+        .read_any_message::<MavMessage>()
+        .expect("a CRC-valid MAVLink frame");
+    msg
+}
+
+struct Recorded {
+    counts: BTreeMap<String, u64>,
+    metadata: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+/// Reads a recording of `fly` or `sitl` back: every channel the issue asks for is there, the
+/// setpoints recorded are the ones the link sent, every MAVLink frame in and out decodes, and
+/// its decoded twin names the same message.
+fn check_recording(path: &Path, stdout: &str) -> Recorded {
+    let rec = Recording::open(path).expect("the recording opens");
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    let mut raw_names: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    let mut decoded_names: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    let mut setpoint_frames = 0u64;
+    let scan = rec
+        .scan(|m| {
+            *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
+            match m.channel.topic.as_str() {
+                "/mavlink/in/raw" | "/mavlink/out/raw" => {
+                    let msg = decode_frame(m.data);
+                    if m.channel.topic == "/mavlink/out/raw" && matches!(msg, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_)) {
+                        setpoint_frames += 1;
+                    }
+                    raw_names
+                        .entry(m.channel.topic.replace("/raw", ""))
+                        .or_default()
+                        .push(msg.message_name().to_string());
+                }
+                "/mavlink/in" | "/mavlink/out" => {
+                    let v: serde_json::Value = serde_json::from_slice(m.data).expect("decoded MAVLink is JSON");
+                    let name = v["message"]["type"].as_str().expect("message.type").to_string();
+                    decoded_names.entry(m.channel.topic.clone()).or_default().push(name);
+                }
+                _ => {}
+            }
+            ControlFlow::Continue(())
+        })
+        .expect("the recording reads");
+    assert!(scan.truncated.is_none(), "closed properly: {:?}", scan.truncated);
+    for t in Topic::ALL.iter().filter(|t| **t != Topic::FlowFailed) {
+        assert!(counts.get(t.name()).is_some_and(|&n| n > 0), "no {} in {counts:?}", t.name());
+    }
+    let sent = number_after(stdout, "setpoints sent: ");
+    assert!(sent > 20, "{stdout}");
+    assert_eq!(counts["/control/setpoint"], sent, "every setpoint sent is recorded, nothing else");
+    assert_eq!(
+        setpoint_frames, sent,
+        "every setpoint sent is a recorded SET_POSITION_TARGET_LOCAL_NED frame"
+    );
+    assert_eq!(raw_names, decoded_names, "raw and decoded frames in the same order");
+    assert!(
+        raw_names["/mavlink/in"].iter().any(|n| n == "HEARTBEAT"),
+        "the autopilot's heartbeats"
+    );
+    assert!(
+        raw_names["/mavlink/out"].iter().any(|n| n == "COMMAND_LONG"),
+        "our arm and takeoff commands"
+    );
+    // "recording: FILE (B bytes, M messages, D camera frames dropped)"
+    let line = stdout.lines().find(|l| l.starts_with("recording: ")).expect("a recording line");
+    assert!(
+        line.contains(&format!(" {} messages", scan.messages)),
+        "every message written is read back: {line}"
+    );
+    assert!(line.ends_with(", 0 camera frames dropped)"), "no frame lost at 160x120: {line}");
+    let minnav = &scan.metadata["minnav"];
+    assert_eq!(minnav["config_sha256"], minnav::record::sha256_hex(minnav["config"].as_bytes()));
+    assert!(minnav.contains_key("model_sha256"));
+    assert!(
+        scan.metadata.contains_key("pilot"),
+        "the pilot's setup, written when control started"
+    );
+    Recorded {
+        counts,
+        metadata: scan.metadata,
+    }
+}
+
+/// `minnav replay` feeds the recording through the core: every decision is the recorded one.
+fn replays_identically(path: &Path) {
+    let out = Command::new(BIN).arg("replay").arg(path).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("identical: every decision matches the recording"), "{stdout}");
+    assert!(number_after(&stdout, "decisions: ") > 20, "{stdout}");
+    assert!(number_after(&stdout, "percepts: ") > 5, "{stdout}");
 }
 
 /// Start the double and `minnav fly` with a video camera; stop fly with SIGTERM after
 /// `fly_s` seconds; return fly's stdout and the double's final line.
 fn fly_with_video(name: &str, frames: usize, loop_video: bool, fly_s: f64, faults: &[&str]) -> (String, String) {
+    fly_with_video_args(name, frames, loop_video, fly_s, faults, &[])
+}
+
+fn fly_with_video_args(name: &str, frames: usize, loop_video: bool, fly_s: f64, faults: &[&str], extra: &[String]) -> (String, String) {
     let dir = tmp(name);
     let cfg = test_config(&dir);
     let vid = video(&dir, frames);
@@ -146,6 +276,7 @@ fn fly_with_video(name: &str, frames: usize, loop_video: bool, fly_s: f64, fault
     if loop_video {
         args.push("--loop-video".into());
     }
+    args.extend(extra.iter().cloned());
     let fly = Command::new(BIN)
         .args(&args)
         .stdout(Stdio::piped())
@@ -175,6 +306,19 @@ fn fly_takes_off_flies_on_camera_flow_and_sigterm_ends_in_hover() {
         dbl.contains("mode GUIDED armed true landed false"),
         "hovering in GUIDED after release: {dbl}"
     );
+}
+
+#[test]
+fn fly_recording_holds_every_setpoint_and_mavlink_frame_and_replays_identically() {
+    let path = tmp("fly-rec").join("fly.mcap");
+    let extra = ["--record".to_string(), path.to_str().unwrap().to_string()];
+    let (fly, _) = fly_with_video_args("fly-rec", 60, true, 10.0, &[], &extra);
+    assert!(fly.contains("end: SIGTERM"), "{fly}");
+    let r = check_recording(&path, &fly);
+    // The camera ran at its rate from start to SIGTERM; frames were recorded all along.
+    assert!(r.counts["/camera/image"] > 100, "{:?}", r.counts);
+    assert_eq!(r.metadata["minnav"]["flow_estimator"], "dis");
+    replays_identically(&path);
 }
 
 #[test]

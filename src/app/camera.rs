@@ -6,6 +6,7 @@
 use super::latest::Latest;
 use super::Captured;
 use crate::control::VehicleState;
+use crate::record::writer::RecordHandle;
 use opencv::core::{Mat, Size};
 use opencv::prelude::*;
 use opencv::{imgproc, videoio};
@@ -91,7 +92,8 @@ pub struct CaptureOptions {
 }
 
 /// Capture on a dedicated thread until `out` is closed. Each frame carries the telemetry
-/// snapshot at its capture.
+/// snapshot at its capture. With `rec`, every frame is also recorded (dropped and counted
+/// there when its writer is behind; capture never waits).
 pub fn spawn(
     source: CameraSource,
     mut cap: videoio::VideoCapture,
@@ -99,6 +101,7 @@ pub fn spawn(
     epoch: Instant,
     telemetry: Arc<Mutex<Option<VehicleState>>>,
     out: Arc<Latest<Captured>>,
+    rec: Option<RecordHandle>,
 ) -> std::thread::JoinHandle<()> {
     std::thread::Builder::new()
         .name("camera".into())
@@ -134,6 +137,9 @@ pub fn spawn(
                 let state = *telemetry.lock().unwrap_or_else(|e| e.into_inner());
                 match to_gray(&mat, opts.width, opts.height) {
                     Ok(gray) => {
+                        if let Some(rec) = &rec {
+                            rec.camera_frame(t, opts.width, opts.height, 1, &gray);
+                        }
                         seq += 1;
                         out.put(
                             t,

@@ -19,15 +19,23 @@ use crate::config::Config;
 use crate::control::pilot::Pilot;
 use crate::control::setpoint::Setpoint;
 use crate::control::{Geofence, Goal, VehicleState};
+use crate::flow::FlowKind;
 use crate::flow::{FlowEstimator, FlowField, FramePair, Gray};
 use crate::geometry::{camera_angular_velocity, Intrinsics};
 use crate::link::safety::{Action, Guard};
 use crate::link::{LinkState, VehicleLink};
 use crate::perception::EgoMotion;
+use crate::record::flow_input::FlowInput;
+use crate::record::replay::{PerceptRecord, PilotSetup};
+use crate::record::writer::{ImageFormat, RecordHandle, RecordOptions, RecordStats, Recorder};
+use crate::record::Topic;
 use crate::sim::render::{true_flow, Frame};
+use crate::sim::runner::Method;
 use anyhow::Result;
 use latest::Latest;
 use nalgebra::Point3;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -204,6 +212,14 @@ pub struct LatencySample {
     pub inference_s: f64,
 }
 
+/// Recording from the control step: the handle, the flow estimator (for the replay setup)
+/// and the last vehicle state recorded.
+struct ControlRecording {
+    rec: RecordHandle,
+    flow: FlowKind,
+    last_state: Option<VehicleState>,
+}
+
 /// The control step without I/O: pilot, guard and their timing.
 pub struct Controller {
     cfg: Config,
@@ -213,6 +229,7 @@ pub struct Controller {
     goal: Option<Goal>,
     pub guard: Guard,
     pub dodges: u32,
+    rec: Option<ControlRecording>,
 }
 
 impl Controller {
@@ -225,6 +242,32 @@ impl Controller {
             goal: None,
             guard: Guard::new(cfg.fly.clone(), now),
             dodges: 0,
+            rec: None,
+        }
+    }
+
+    /// Record every call into the core (in the order [`crate::record::replay`] feeds them
+    /// back), the vehicle state before each, and the pilot's setup when control starts.
+    /// `flow`: the estimator the flow comes from.
+    pub fn record_to(&mut self, rec: RecordHandle, flow: FlowKind) {
+        self.rec = Some(ControlRecording {
+            rec,
+            flow,
+            last_state: None,
+        });
+    }
+
+    pub fn recorder(&self) -> Option<&RecordHandle> {
+        self.rec.as_ref().map(|r| &r.rec)
+    }
+
+    /// Records `state` unless it is the one recorded last.
+    fn record_state(&mut self, state: Option<&VehicleState>) {
+        if let (Some(r), Some(s)) = (self.rec.as_mut(), state) {
+            if r.last_state.as_ref() != Some(s) {
+                r.rec.vehicle_state(s);
+                r.last_state = Some(*s);
+            }
         }
     }
 
@@ -244,12 +287,18 @@ impl Controller {
     /// Perception on one flow field (the detector runs on every one). Returns true when it
     /// started a dodge.
     pub fn on_flow(&mut self, now: f64, f: &FlowOut, state: Option<&VehicleState>) -> bool {
+        self.record_state(state);
         let (Ok(flow), Some(ego)) = (&f.flow, f.ego) else {
             if let Err(e) = &f.flow {
                 tracing::debug!(now, "invalid flow: {e}");
             }
             self.guard.on_flow(now, false);
             if let Some(p) = self.pilot.as_mut() {
+                if let Some(r) = &self.rec {
+                    let error = f.flow.as_ref().err().map_or("no telemetry for the ego-motion", |e| e.as_str());
+                    r.rec
+                        .json(Topic::FlowFailed, now, &serde_json::json!({"t": f.t_capture, "error": error}));
+                }
                 p.flow_failed();
             }
             return false;
@@ -258,7 +307,25 @@ impl Controller {
         let (Some(p), Some(s)) = (self.pilot.as_mut(), state) else {
             return false;
         };
+        if let Some(r) = &self.rec {
+            r.rec.perception_input(FlowInput {
+                flow: flow.clone(),
+                intrinsics: self.intrinsics,
+                ego,
+            });
+        }
         let percept = p.perceive(flow, &self.intrinsics, &ego);
+        if let Some(r) = &self.rec {
+            r.rec.annotations(flow.t, percept.free.as_ref(), percept.threat.as_ref());
+            r.rec.json(
+                Topic::Percept,
+                now,
+                &PerceptRecord {
+                    now,
+                    percept: percept.clone(),
+                },
+            );
+        }
         let dodged = p.on_percept(now, &percept, s);
         self.dodges += dodged as u32;
         dodged
@@ -266,23 +333,70 @@ impl Controller {
 
     /// The action for this step.
     pub fn decide(&mut self, now: f64, in_control: bool, state: Option<&VehicleState>) -> Action {
+        self.record_state(state);
         if in_control && self.pilot.is_none() {
             if let Some(s) = state {
                 let (goal, fence) = (self.anchor)(s);
                 tracing::info!(now, ?goal, ?fence, "control starts");
-                self.pilot = Some(Pilot::minnav(&self.cfg, goal, fence, true, now));
+                const EXPLORE: bool = true;
+                self.pilot = Some(Pilot::minnav(&self.cfg, goal, fence, EXPLORE, now));
                 self.goal = Some(goal);
+                if let Some(r) = &self.rec {
+                    let setup = PilotSetup {
+                        method: Method::MinNav {
+                            flow: r.flow,
+                            explore: EXPLORE,
+                        },
+                        goal,
+                        fence,
+                        t0: now,
+                    };
+                    r.rec.metadata("pilot", setup.to_metadata());
+                }
             }
         }
         let (decision, reached) = match (self.pilot.as_mut(), state) {
-            (Some(p), Some(s)) => (
-                p.step(now, s).setpoint,
-                self.goal.as_ref().is_some_and(|g| g.reached(&s.position_ned_m)),
-            ),
+            (Some(p), Some(s)) => {
+                let d = p.step(now, s);
+                if let Some(r) = &self.rec {
+                    r.rec.decision(now, &d, p);
+                }
+                (d.setpoint, self.goal.as_ref().is_some_and(|g| g.reached(&s.position_ned_m)))
+            }
             _ => (Setpoint::hover(now), false),
         };
         self.guard.step(now, in_control, reached, decision)
     }
+}
+
+/// `--record` of `fly` and `sitl`.
+#[derive(Clone, Debug)]
+pub struct RecordTo {
+    pub path: PathBuf,
+    pub image_format: ImageFormat,
+    /// The `minnav` metadata record (see [`crate::record::flight_metadata`]).
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl RecordTo {
+    /// Starts the recorder. Real time: a camera frame over the queue's bound is dropped and
+    /// counted; the control path never waits for the writer.
+    fn start(&self) -> Result<Recorder> {
+        let opts = RecordOptions {
+            image_format: self.image_format,
+            wait_when_full: false,
+            ..RecordOptions::default()
+        };
+        Ok(Recorder::create(&self.path, opts, self.metadata.clone())?)
+    }
+}
+
+/// Closes the recording and adds what it wrote to the summary.
+fn finish_recording(recorder: Option<Recorder>, to: Option<&RecordTo>, summary: &mut Summary) -> Result<()> {
+    if let (Some(r), Some(to)) = (recorder, to) {
+        summary.recording = Some((to.path.clone(), r.finish()?));
+    }
+    Ok(())
 }
 
 /// How a run ended.
@@ -294,6 +408,8 @@ pub struct Summary {
     pub dodges: u32,
     pub frames_dropped: u64,
     pub latency: Vec<LatencySample>,
+    /// With `--record`: the file and what was written to it.
+    pub recording: Option<(PathBuf, RecordStats)>,
 }
 
 impl Summary {
@@ -376,10 +492,10 @@ pub async fn drive(
             break;
         }
         let written = match ctl.decide(now, status.state.in_control(), state.as_ref()) {
-            Action::Send(sp) => link.send_setpoint(now, &sp)?,
+            Action::Send(sp) => send_setpoint(link, ctl.recorder(), now, &sp)?,
             Action::Hover(r) => {
                 tracing::debug!(now, %r, "hover");
-                link.send_setpoint(now, &Setpoint::hover(now))?
+                send_setpoint(link, ctl.recorder(), now, &Setpoint::hover(now))?
             }
             Action::Land(r) => {
                 if status.state != LinkState::Landing {
@@ -409,7 +525,17 @@ pub async fn drive(
         dodges: ctl.dodges,
         frames_dropped: frames.dropped(),
         latency,
+        recording: None,
     })
+}
+
+/// Sends `sp`; records it when the link wrote it.
+fn send_setpoint(link: &mut dyn VehicleLink, rec: Option<&RecordHandle>, now: f64, sp: &Setpoint) -> Result<bool> {
+    let written = link.send_setpoint(now, sp)?;
+    if let (true, Some(rec)) = (written, rec) {
+        rec.setpoint(now, sp);
+    }
+    Ok(written)
 }
 
 /// Print the run's summary lines.
@@ -422,12 +548,16 @@ pub fn report(s: &Summary) {
     if let Some([a, b, c, d]) = s.latency_ms() {
         println!("latency capture->setpoint written: mean {a:.1} ms, p95 {b:.1} ms; inference mean {c:.1} ms, p95 {d:.1} ms; overhead beyond inference (mean) {:.1} ms", a - c);
     }
+    if let Some((path, st)) = &s.recording {
+        println!("{}", st.describe(path));
+    }
 }
 
 /// Options of `minnav fly`.
 pub struct FlyOptions {
     pub arm_and_takeoff: bool,
     pub loop_video: bool,
+    pub record: Option<RecordTo>,
 }
 
 /// `minnav fly`: camera, flow, core, guard and the MAVLink link, until released.
@@ -442,7 +572,9 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
     if cfg.fly.flow == crate::flow::FlowKind::Oracle {
         anyhow::bail!("fly.flow = \"oracle\" needs the simulator's ground truth; use \"dis\" on a real camera (or minnav sitl)");
     }
-    let mut link = crate::link::mavlink::MavlinkLink::open_patiently(&cfg.link, opts.arm_and_takeoff, epoch, 30.0)?;
+    let recorder = opts.record.as_ref().map(RecordTo::start).transpose()?;
+    let rec = recorder.as_ref().map(|r| r.handle());
+    let mut link = crate::link::mavlink::MavlinkLink::open_patiently(&cfg.link, opts.arm_and_takeoff, epoch, 30.0, rec.clone())?;
     let telemetry = Arc::new(Mutex::new(None));
     let frames = Arc::new(Latest::new());
     let (tx, mut rx) = tokio::sync::mpsc::channel(1);
@@ -458,18 +590,24 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
         epoch,
         telemetry.clone(),
         frames.clone(),
+        rec.clone(),
     );
     let k = cfg.fly.perception_downsample;
     let inf = spawn_inference(est, k, frames.clone(), tx);
     let intr = Intrinsics::from_hfov(cfg.camera.width_px / k, cfg.camera.height_px / k, cfg.camera.hfov_deg);
     let mut ctl = Controller::new(cfg, intr, anchor_along_heading(cfg), epoch.elapsed().as_secs_f64());
+    if let Some(rec) = rec {
+        ctl.record_to(rec, cfg.fly.flow);
+    }
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
     let summary = rt.block_on(drive(&mut link, &mut ctl, &mut rx, &frames, &telemetry, epoch, &mut |_, _| None));
     frames.close();
     drop(rx);
     let _ = cam.join();
     let _ = inf.join();
-    summary
+    let mut summary = summary?;
+    finish_recording(recorder, opts.record.as_ref(), &mut summary)?;
+    Ok(summary)
 }
 
 #[cfg(test)]

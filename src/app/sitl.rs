@@ -9,7 +9,7 @@
 //! vehicle points at takeoff).
 
 use super::latest::Latest;
-use super::{drive, spawn_inference, Captured, Controller, Summary};
+use super::{drive, finish_recording, spawn_inference, Captured, Controller, RecordTo, Summary};
 use crate::config::Config;
 use crate::control::{Geofence, Goal, VehicleState};
 use crate::flow::FlowKind;
@@ -27,6 +27,7 @@ pub struct SitlOptions {
     pub flow: FlowKind,
     /// Give up when control has not started within this many seconds.
     pub wait_s: f64,
+    pub record: Option<RecordTo>,
 }
 
 /// Where the corridor lies in local NED: start point and control-start time.
@@ -47,8 +48,10 @@ impl Layout {
 pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Summary, Result<(), String>)> {
     let epoch = Instant::now();
     let est = crate::flow::build(opts.flow, &cfg.flow)?;
-    let want_image = est.needs_images();
-    let mut link = crate::link::mavlink::MavlinkLink::open_patiently(&cfg.link, opts.arm_and_takeoff, epoch, opts.wait_s)?;
+    let recorder = opts.record.as_ref().map(RecordTo::start).transpose()?;
+    let rec = recorder.as_ref().map(|r| r.handle());
+    let want_image = est.needs_images() || rec.is_some();
+    let mut link = crate::link::mavlink::MavlinkLink::open_patiently(&cfg.link, opts.arm_and_takeoff, epoch, opts.wait_s, rec.clone())?;
     let c = scenario.corridor.clone();
     let r = cfg.vehicle.collision_radius_m;
     let layout: Arc<Mutex<Option<Layout>>> = Arc::new(Mutex::new(None));
@@ -79,7 +82,7 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
     let telemetry = Arc::new(Mutex::new(None::<VehicleState>));
     let frames = Arc::new(Latest::new());
     let cam = {
-        let (telemetry, frames, layout, outcome) = (telemetry.clone(), frames.clone(), layout.clone(), outcome.clone());
+        let (telemetry, frames, layout, outcome, rec) = (telemetry.clone(), frames.clone(), layout.clone(), outcome.clone(), rec.clone());
         let (scenario, rate, time_limit) = (scenario.clone(), cfg.camera.rate_hz, cfg.sim.time_limit_s);
         std::thread::Builder::new().name("sim-camera".into()).spawn(move || {
             let mut scene = Scene::from_scenario(&scenario);
@@ -117,6 +120,9 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
                 }
                 drop(out);
                 let frame = renderer.render(&scene, &Pose::new(p, s.attitude), t, want_image, true);
+                if let Some(rec) = rec.as_ref().filter(|_| !frame.image.is_empty()) {
+                    rec.camera_frame(t, intr.width, intr.height, frame.channels, &frame.image);
+                }
                 seq += 1;
                 frames.put(
                     t,
@@ -137,6 +143,9 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
     // Rendered at the perception resolution already.
     let inf = spawn_inference(est, 1, frames.clone(), tx);
     let mut ctl = Controller::new(cfg, intr, anchor, epoch.elapsed().as_secs_f64());
+    if let Some(rec) = rec {
+        ctl.record_to(rec, opts.flow);
+    }
     let wait_s = opts.wait_s;
     let mut stop = {
         let (outcome, layout) = (outcome.clone(), layout.clone());
@@ -161,7 +170,8 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
     drop(rx);
     let _ = cam.join();
     let _ = inf.join();
-    let summary = summary?;
+    let mut summary = summary?;
+    finish_recording(recorder, opts.record.as_ref(), &mut summary)?;
     let result = outcome
         .lock()
         .unwrap_or_else(|e| e.into_inner())

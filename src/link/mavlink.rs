@@ -1,6 +1,10 @@
 //! The I/O edge of the link: a MAVLink 2 connection (serial, UDP, TCP) with a reader thread
 //! that timestamps every message on the companion clock, and [`MavlinkLink`], which feeds a
 //! [`Session`] and writes what it says. Lost TCP connections are reopened.
+//!
+//! With a recorder ([`MavlinkLink::open_patiently`]'s `rec`), every frame in and out is
+//! recorded exactly as on the wire and decoded: frames are read and written raw, and the
+//! bytes recorded are the bytes received or sent.
 
 use super::codec::MavMessage;
 use super::session::Session;
@@ -8,8 +12,9 @@ use super::{Address, LinkError, LinkStatus, VehicleLink};
 use crate::config::LinkConfig;
 use crate::control::setpoint::Setpoint;
 use crate::control::VehicleState;
+use crate::record::writer::{Direction, RecordHandle};
 use ::mavlink::error::MessageReadError;
-use ::mavlink::{MavConnection, MavHeader, MavlinkVersion};
+use ::mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavConnection, MavHeader, MavlinkVersion, Message};
 use std::io::ErrorKind;
 use std::sync::mpsc;
 use std::sync::Arc;
@@ -42,17 +47,71 @@ pub fn open(addr: &Address) -> Result<Conn, LinkError> {
     Ok(Arc::new(c))
 }
 
-/// Read messages until the transport fails, stamping each with seconds since `epoch`.
-fn spawn_reader(conn: Conn, epoch: Instant, tx: mpsc::Sender<Incoming>) {
+/// A frame as received: its header and message, parsed from the raw bytes.
+fn parse_raw(raw: &MAVLinkMessageRaw) -> Option<(MavHeader, MavMessage)> {
+    let version = match raw {
+        MAVLinkMessageRaw::V1(_) => MavlinkVersion::V1,
+        MAVLinkMessageRaw::V2(_) => MavlinkVersion::V2,
+    };
+    let msg = MavMessage::parse(version, raw.message_id(), raw.payload()).ok()?;
+    let header = MavHeader {
+        system_id: raw.system_id(),
+        component_id: raw.component_id(),
+        sequence: raw.sequence(),
+    };
+    Some((header, msg))
+}
+
+fn raw_bytes(raw: &MAVLinkMessageRaw) -> &[u8] {
+    match raw {
+        MAVLinkMessageRaw::V1(m) => m.raw_bytes(),
+        MAVLinkMessageRaw::V2(m) => m.raw_bytes(),
+    }
+}
+
+/// What `/mavlink/in` and `/mavlink/out` hold: the frame's header and its decoded message
+/// (`message.type` is the MAVLink message name).
+#[derive(serde::Serialize)]
+pub struct DecodedFrame<'a> {
+    pub system_id: u32,
+    pub component_id: u8,
+    pub sequence: u8,
+    pub message: &'a MavMessage,
+}
+
+/// Records one frame raw and decoded.
+fn record_frame(rec: &RecordHandle, dir: Direction, t: f64, bytes: &[u8], header: &MavHeader, msg: &MavMessage) {
+    rec.mavlink(
+        dir,
+        t,
+        bytes,
+        &DecodedFrame {
+            system_id: header.system_id,
+            component_id: header.component_id,
+            sequence: header.sequence,
+            message: msg,
+        },
+    );
+}
+
+/// Read messages until the transport fails, stamping each with seconds since `epoch` (and
+/// recording it, with `rec`).
+fn spawn_reader(conn: Conn, epoch: Instant, tx: mpsc::Sender<Incoming>, rec: Option<RecordHandle>) {
     std::thread::Builder::new()
         .name("mavlink-rx".into())
         .spawn(move || loop {
-            match conn.recv() {
-                Ok((h, msg)) => {
+            match conn.recv_raw() {
+                Ok(raw) => {
+                    let t = epoch.elapsed().as_secs_f64();
+                    // A frame of a message this dialect cannot parse: skip it.
+                    let Some((h, msg)) = parse_raw(&raw) else { continue };
+                    if let Some(rec) = &rec {
+                        record_frame(rec, Direction::In, t, raw_bytes(&raw), &h, &msg);
+                    }
                     // System ids above 255 are not standard MAVLink: not from an autopilot.
                     let Ok(sysid) = u8::try_from(h.system_id) else { continue };
                     let m = Incoming::Message {
-                        t: epoch.elapsed().as_secs_f64(),
+                        t,
                         sysid,
                         compid: h.component_id,
                         msg: Box::new(msg),
@@ -87,16 +146,17 @@ pub struct MavlinkLink {
     last_reopen: f64,
     header: MavHeader,
     now: f64,
+    rec: Option<RecordHandle>,
 }
 
 impl MavlinkLink {
     /// Open `cfg.connection`. `epoch` is the companion clock's zero: every `now` passed in must
-    /// be seconds since it.
-    pub fn open(cfg: &LinkConfig, arm_and_takeoff: bool, epoch: Instant) -> Result<Self, LinkError> {
+    /// be seconds since it. With `rec`, every frame in and out is recorded.
+    pub fn open(cfg: &LinkConfig, arm_and_takeoff: bool, epoch: Instant, rec: Option<RecordHandle>) -> Result<Self, LinkError> {
         let addr = Address::parse(&cfg.connection)?;
         let conn = open(&addr)?;
         let (tx, rx) = mpsc::channel();
-        spawn_reader(conn.clone(), epoch, tx.clone());
+        spawn_reader(conn.clone(), epoch, tx.clone(), rec.clone());
         let now = epoch.elapsed().as_secs_f64();
         Ok(Self {
             addr,
@@ -113,15 +173,22 @@ impl MavlinkLink {
                 sequence: 0,
             },
             now,
+            rec,
         })
     }
 
     /// [`MavlinkLink::open`], retried every `reconnect_interval_s` while the peer is not there
     /// yet (a TCP server still booting), for up to `patience_s` seconds.
-    pub fn open_patiently(cfg: &LinkConfig, arm_and_takeoff: bool, epoch: Instant, patience_s: f64) -> Result<Self, LinkError> {
+    pub fn open_patiently(
+        cfg: &LinkConfig,
+        arm_and_takeoff: bool,
+        epoch: Instant,
+        patience_s: f64,
+        rec: Option<RecordHandle>,
+    ) -> Result<Self, LinkError> {
         let start = Instant::now();
         loop {
-            match Self::open(cfg, arm_and_takeoff, epoch) {
+            match Self::open(cfg, arm_and_takeoff, epoch, rec.clone()) {
                 Ok(l) => return Ok(l),
                 Err(LinkError::Open { .. }) if start.elapsed().as_secs_f64() < patience_s => {
                     std::thread::sleep(std::time::Duration::from_secs_f64(cfg.reconnect_interval_s));
@@ -138,7 +205,14 @@ impl MavlinkLink {
     fn write(&mut self, msgs: Vec<MavMessage>) -> Result<(), LinkError> {
         let Some(c) = &self.conn else { return Ok(()) };
         for m in msgs {
-            if let Err(e) = c.send(&self.header, &m) {
+            // Framed here (sequence number per frame) and sent raw, so that the bytes recorded
+            // are the bytes sent.
+            let header = self.header;
+            self.header.sequence = self.header.sequence.wrapping_add(1);
+            let mut raw = MAVLinkV2MessageRaw::new();
+            raw.serialize_message(header, &m);
+            let raw = MAVLinkMessageRaw::V2(raw);
+            if let Err(e) = c.send_raw(&raw) {
                 // A write to a vanished peer: drop the connection; poll reopens it.
                 tracing::warn!("MAVLink write failed: {e}");
                 if self.addr.reopen_on_loss() {
@@ -146,6 +220,16 @@ impl MavlinkLink {
                     return Ok(());
                 }
                 return Err(LinkError::Write(e.to_string()));
+            }
+            if let Some(rec) = &self.rec {
+                record_frame(
+                    rec,
+                    Direction::Out,
+                    self.epoch.elapsed().as_secs_f64(),
+                    raw_bytes(&raw),
+                    &header,
+                    &m,
+                );
             }
         }
         Ok(())
@@ -169,7 +253,7 @@ impl VehicleLink for MavlinkLink {
             match open(&self.addr) {
                 Ok(c) => {
                     tracing::info!("MAVLink connection reopened");
-                    spawn_reader(c.clone(), self.epoch, self.tx.clone());
+                    spawn_reader(c.clone(), self.epoch, self.tx.clone(), self.rec.clone());
                     self.conn = Some(c);
                 }
                 Err(e) => tracing::debug!("reconnect: {e}"),

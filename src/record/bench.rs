@@ -153,10 +153,10 @@ pub fn run(o: &BenchRecordOptions) -> Result<BenchRecordReport> {
             attitude: UnitQuaternion::from_euler_angles(0.0, -0.05, 0.1 * t),
         };
         rec.vehicle_state(&state);
-        rec.mavlink_raw(Direction::In, t, &mavlink_in);
-        rec.mavlink_decoded(
+        rec.mavlink(
             Direction::In,
             t,
+            &mavlink_in,
             &serde_json::json!({"LOCAL_POSITION_NED": {"time_boot_ms": (t * 1e3) as u32}}),
         );
         telemetry += 5;
@@ -200,10 +200,10 @@ pub fn run(o: &BenchRecordOptions) -> Result<BenchRecordReport> {
             },
         );
         rec.json(Topic::Setpoint, t, &decision.setpoint);
-        rec.mavlink_raw(Direction::Out, t, &mavlink_out);
-        rec.mavlink_decoded(
+        rec.mavlink(
             Direction::Out,
             t,
+            &mavlink_out,
             &serde_json::json!({"SET_POSITION_TARGET_LOCAL_NED": {"type_mask": decision.setpoint.type_mask()}}),
         );
         telemetry += 4;

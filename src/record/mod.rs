@@ -18,7 +18,7 @@
 //! the tasks, and call from each: `camera_frame` (returns false when dropped),
 //! `perception_input` and `annotations` per flow field, `json(Topic::Percept, ...)` with a
 //! [`replay::PerceptRecord`] when a percept reaches the control loop, `vehicle_state` per
-//! telemetry update, `decision` per control step, `mavlink_raw` / `mavlink_decoded` for every
+//! telemetry update, `decision` per control step, `setpoint` per setpoint sent, `mavlink` for every
 //! MAVLink frame in ([`writer::Direction::In`]) and out. Keep the order of these calls the
 //! order of the calls into the core: replay depends on it. `finish` at the end reports counts
 //! and drops.
@@ -26,7 +26,7 @@
 //! # Channels
 //! | topic | schema | encoding | dropped under overload |
 //! |---|---|---|---|
-//! | `/camera/image` | `foxglove.CompressedImage` (png, jpeg) or `foxglove.RawImage` | json | yes |
+//! | `/camera/image` | `foxglove.CompressedImage` (jpeg by default, png) or `foxglove.RawImage` | json | yes |
 //! | `/flow/image` | `foxglove.CompressedImage` PNG (direction = hue, magnitude = brightness, at most 160 px wide) | json | no (derived from the input) |
 //! | `/flow/uncertainty` | `foxglove.CompressedImage` PNG (sigma 0..4 px as black..white, at most 160 px wide) | json | no (derived from the input) |
 //! | `/perception/input` | none: [`flow_input`] binary | `minnav.flow_input.v2` | no |
@@ -35,15 +35,21 @@
 //! | `/perception/percept` | `minnav.Percept` | json | no |
 //! | `/control/navigator` | `minnav.Navigator` | json | no |
 //! | `/control/decision` | `minnav.Decision` | json | no |
-//! | `/control/setpoint` | `minnav.Setpoint` | json | no |
+//! | `/control/setpoint` | `minnav.Setpoint` (what left for the vehicle: onboard, after the safety guard) | json | no |
 //! | `/vehicle/state` | `minnav.VehicleState` | json | no |
 //! | `/vehicle/pose` | `foxglove.PoseInFrame` (frame `ned`) | json | no |
 //! | `/tf` | `foxglove.FrameTransform` (`ned` -> `base_link`) | json | no |
 //! | `/mavlink/in/raw`, `/mavlink/out/raw` | none: one MAVLink frame as on the wire | `mavlink` | no |
-//! | `/mavlink/in`, `/mavlink/out` | `minnav.Mavlink` (decoded) | json | no |
+//! | `/mavlink/in`, `/mavlink/out` | `minnav.Mavlink` (decoded: header and message, `message.type` its name) | json | no |
 //!
 //! The file's metadata record `minnav` holds the config (TOML), its SHA-256, the flow estimator
-//! and model hash, and whatever the driver adds (scenario, method).
+//! and model hash, and whatever the driver adds (scenario, method, camera source). The `pilot`
+//! record holds how the core was built (method, goal, fence, start time): the simulator writes
+//! it first, `fly` and `sitl` when control starts.
+//!
+//! Drivers: `sim` ([`crate::sim::runner::run_recorded`]), `fly` and `sitl` ([`crate::app`]:
+//! the control task records the core's inputs and outputs and every setpoint written, the
+//! camera thread the frames, [`crate::link::mavlink`] every MAVLink frame).
 //!
 //! # Known limitations (intentional)
 //! - Power loss: what the operating system had not yet written is lost; the file stays

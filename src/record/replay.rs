@@ -77,7 +77,7 @@ impl PilotSetup {
 pub enum ReplayError {
     #[error(transparent)]
     Read(#[from] ReadError),
-    #[error("{path} has no `pilot` metadata record: it was not recorded by `minnav sim --record` (or was cut off before it). Fix: record the flight again with this version")]
+    #[error("{path} has no `pilot` metadata record: it was not recorded by `minnav sim`, `sitl` or `fly` with --record, control never started in it, or it was cut off before. Fix: record the flight again with this version")]
     NoSetup { path: String },
     #[error("{path}: the `pilot` metadata record is not valid: {message}")]
     BadSetup { path: String, message: String },
@@ -133,12 +133,17 @@ impl ReplayReport {
     }
 }
 
-/// Reads the `pilot` setup (metadata comes before any message).
 /// Metadata records by name.
 pub type Metadata = BTreeMap<String, BTreeMap<String, String>>;
 
+/// Reads the `pilot` setup, with the metadata records read on the way.
 pub fn setup(rec: &Recording) -> Result<(PilotSetup, Metadata), ReplayError> {
-    let scan = rec.scan(|_| ControlFlow::Break(()))?;
+    // The simulator writes the pilot's setup before any message; `fly` and `sitl` when control
+    // starts, after the takeoff's telemetry: then the whole file is read for it.
+    let mut scan = rec.scan(|_| ControlFlow::Break(()))?;
+    if !scan.metadata.contains_key("pilot") {
+        scan = rec.scan(|_| ControlFlow::Continue(()))?;
+    }
     let entry = scan
         .metadata
         .get("pilot")
@@ -306,6 +311,7 @@ fn step(
             report.decisions += 1;
             if let Some(out) = out {
                 out.decision(rec.now, &d, pilot);
+                out.setpoint(rec.now, &d.setpoint);
             }
         }
         Topic::CameraImage | Topic::MavlinkInRaw | Topic::MavlinkOutRaw | Topic::MavlinkIn | Topic::MavlinkOut => {

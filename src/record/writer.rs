@@ -16,6 +16,7 @@ use super::replay::{DecisionRecord, NavigatorRecord};
 use super::schema::{self, nanos, Time};
 use super::Topic;
 use crate::control::pilot::Pilot;
+use crate::control::setpoint::Setpoint;
 use crate::control::supervisor::Decision;
 use crate::control::VehicleState;
 use crate::perception::detector::Threat;
@@ -82,7 +83,9 @@ pub struct RecordOptions {
 impl Default for RecordOptions {
     fn default() -> Self {
         Self {
-            image_format: ImageFormat::Png,
+            // JPEG keeps up with 640x480 at 30 fps on a loaded 2-core machine; PNG may not
+            // (docs/RECORDING.md).
+            image_format: ImageFormat::Jpeg,
             max_queued_frames: 8,
             wait_when_full: false,
             compression: Compression::Zstd,
@@ -109,6 +112,17 @@ impl RecordStats {
     pub fn total_messages(&self) -> u64 {
         self.messages.values().sum()
     }
+
+    /// One line for the end of a recorded run.
+    pub fn describe(&self, path: &Path) -> String {
+        format!(
+            "recording: {} ({} bytes, {} messages, {} camera frames dropped)",
+            path.display(),
+            self.bytes,
+            self.total_messages(),
+            self.frames_dropped
+        )
+    }
 }
 
 /// A camera frame on its way to an encoder thread.
@@ -122,8 +136,17 @@ struct RawFrame {
 
 enum Item {
     FlowInput(Box<FlowInput>),
-    Metadata { name: String, entries: BTreeMap<String, String> },
-    Bytes { topic: Topic, t: f64, data: Vec<u8> },
+    Metadata {
+        name: String,
+        entries: BTreeMap<String, String>,
+    },
+    Bytes {
+        topic: Topic,
+        t: f64,
+        data: Vec<u8>,
+    },
+    /// Messages that belong together (a MAVLink frame raw and decoded): all or none recorded.
+    Batch(Vec<(Topic, f64, Vec<u8>)>),
     Finish,
 }
 
@@ -224,8 +247,8 @@ impl RecordHandle {
         });
     }
 
-    /// One control step's decision at `now`: `/control/decision` (what replay compares),
-    /// `/control/setpoint` (what left for the vehicle) and `/control/navigator`.
+    /// One control step of the core at `now`: `/control/decision` (what replay compares) and
+    /// `/control/navigator`. What reached the vehicle goes to [`RecordHandle::setpoint`].
     pub fn decision(&self, now: f64, decision: &Decision, pilot: &Pilot) {
         self.json(
             Topic::Decision,
@@ -235,7 +258,6 @@ impl RecordHandle {
                 decision: decision.clone(),
             },
         );
-        self.json(Topic::Setpoint, now, &decision.setpoint);
         self.json(
             Topic::Navigator,
             now,
@@ -247,6 +269,12 @@ impl RecordHandle {
                 dodges: pilot.dodges(),
             },
         );
+    }
+
+    /// A setpoint that left for the vehicle (`/control/setpoint`): in the simulator the core's,
+    /// onboard what the safety guard let through (or its hover) and the link wrote.
+    pub fn setpoint(&self, now: f64, sp: &Setpoint) {
+        self.json(Topic::Setpoint, now, sp);
     }
 
     /// Any serialisable message as JSON on `topic` at `t`. Never dropped.
@@ -295,26 +323,17 @@ impl RecordHandle {
         );
     }
 
-    /// One MAVLink frame exactly as sent or received, at `t` (companion clock).
-    pub fn mavlink_raw(&self, dir: Direction, t: f64, frame: &[u8]) {
-        let topic = match dir {
-            Direction::In => Topic::MavlinkInRaw,
-            Direction::Out => Topic::MavlinkOutRaw,
+    /// One MAVLink frame exactly as sent or received at `t` (companion clock) on
+    /// `/mavlink/{in,out}/raw`, and decoded (any serialisable form of it) on `/mavlink/{in,out}`:
+    /// both are recorded, or neither (after [`Recorder::finish`]).
+    pub fn mavlink<T: Serialize + ?Sized>(&self, dir: Direction, t: f64, frame: &[u8], decoded: &T) {
+        let (raw_topic, topic) = match dir {
+            Direction::In => (Topic::MavlinkInRaw, Topic::MavlinkIn),
+            Direction::Out => (Topic::MavlinkOutRaw, Topic::MavlinkOut),
         };
-        self.send(Item::Bytes {
-            topic,
-            t,
-            data: frame.to_vec(),
-        });
-    }
-
-    /// The same frame decoded (any serialisable MAVLink message type).
-    pub fn mavlink_decoded<T: Serialize + ?Sized>(&self, dir: Direction, t: f64, msg: &T) {
-        let topic = match dir {
-            Direction::In => Topic::MavlinkIn,
-            Direction::Out => Topic::MavlinkOut,
-        };
-        self.json(topic, t, msg);
+        let json = serde_json::to_vec(decoded)
+            .unwrap_or_else(|e| serde_json::to_vec(&serde_json::json!({"serialisation_error": e.to_string()})).unwrap_or_default());
+        self.send(Item::Batch(vec![(raw_topic, t, frame.to_vec()), (topic, t, json)]));
     }
 }
 
@@ -635,6 +654,11 @@ fn write_loop(
                 .write_metadata(&mcap::records::Metadata { name, metadata: entries })
                 .map_err(err)?,
             Item::Bytes { topic, t, data } => sink.write(topic, t, &data)?,
+            Item::Batch(items) => {
+                for (topic, t, data) in items {
+                    sink.write(topic, t, &data)?;
+                }
+            }
             Item::Finish => break,
         }
     }

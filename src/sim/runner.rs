@@ -358,6 +358,7 @@ pub fn run_recorded(
         let decision = pilot.step(t, &state);
         if let Some(rec) = rec {
             rec.decision(t, &decision, &pilot);
+            rec.setpoint(t, &decision.setpoint);
         }
         vehicle.set_setpoint(decision.setpoint, t);
         let before = vehicle.position;
