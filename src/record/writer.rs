@@ -695,12 +695,15 @@ fn encode_image(format: ImageFormat, t: f64, width: u32, height: u32, channels: 
                 opencv::imgproc::cvt_color(&mat, &mut bgr, opencv::imgproc::COLOR_RGB2BGR, 0)?;
                 mat = bgr;
             }
-            let (ext, params, name) = match format {
-                ImageFormat::Png => (".png", [opencv::imgcodecs::IMWRITE_PNG_COMPRESSION, 1], "png"),
-                _ => (".jpg", [opencv::imgcodecs::IMWRITE_JPEG_QUALITY, 90], "jpeg"),
+            let (ext, params, name): (_, &[i32], _) = match format {
+                // No compression level: OpenCV then takes its speed-tuned path (the SUB filter
+                // on every row, zlib level 1, RLE). Naming a level, even 1, makes libpng try
+                // every filter on every row, which costs several times more (docs/RECORDING.md).
+                ImageFormat::Png => (".png", &[], "png"),
+                _ => (".jpg", &[opencv::imgcodecs::IMWRITE_JPEG_QUALITY, 90], "jpeg"),
             };
             let mut buf: Vector<u8> = Vector::new();
-            if !opencv::imgcodecs::imencode(ext, &mat, &mut buf, &Vector::from_slice(&params))? {
+            if !opencv::imgcodecs::imencode(ext, &mat, &mut buf, &Vector::from_slice(params))? {
                 return Err(opencv::Error::new(opencv::core::StsError, format!("{name} encoding failed")));
             }
             serde_json::to_vec(&schema::CompressedImage {
@@ -778,6 +781,42 @@ fn hsv_to_rgb(hue: f32, value: f32) -> [u8; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn png_frames_are_lossless_and_jpeg_frames_close() {
+        let (w, h) = (64usize, 48usize);
+        // Gradients with a little pseudo-random texture.
+        let px = |i: usize, ch: usize| (((i % w) * 3 + (i / w) * 2 + ch * 40 + (i * 7919) % 5) % 256) as u8;
+        let gray: Vec<u8> = (0..w * h).map(|i| px(i, 0)).collect();
+        let rgb: Vec<u8> = (0..w * h * 3).map(|k| px(k / 3, k % 3)).collect();
+        for (channels, data) in [(1u8, &gray), (3, &rgb)] {
+            for format in [ImageFormat::Png, ImageFormat::Jpeg] {
+                let json = encode_image(format, 1.0, w as u32, h as u32, channels, data).unwrap();
+                let msg: schema::CompressedImage = serde_json::from_slice(&json).unwrap();
+                let flag = if channels == 1 {
+                    opencv::imgcodecs::IMREAD_GRAYSCALE
+                } else {
+                    opencv::imgcodecs::IMREAD_COLOR
+                };
+                let mut mat = opencv::imgcodecs::imdecode(&Vector::<u8>::from_slice(&msg.data), flag).unwrap();
+                if channels == 3 {
+                    let mut rgb = Mat::default();
+                    opencv::imgproc::cvt_color(&mat, &mut rgb, opencv::imgproc::COLOR_BGR2RGB, 0).unwrap();
+                    mat = rgb;
+                }
+                let back = mat.data_bytes().unwrap();
+                assert_eq!(back.len(), data.len());
+                match format {
+                    ImageFormat::Png => assert_eq!(back, &data[..], "PNG is lossless ({channels} channels)"),
+                    _ => {
+                        assert_eq!(msg.format, "jpeg");
+                        let err = back.iter().zip(data.iter()).map(|(a, b)| f64::from(a.abs_diff(*b))).sum::<f64>() / data.len() as f64;
+                        assert!(err < 6.0, "JPEG stays near the pixels: mean error {err}");
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn hue_wheel_and_brightness() {
