@@ -70,7 +70,7 @@ enum Cmd {
     /// and vehicle states to the core in recorded order, as fast as it runs. Without --config
     /// the recorded config is used; with --config, the first decision that differs is shown.
     Replay {
-        /// The recording (from `minnav sim --record`).
+        /// The recording (from `minnav sim`, `fly` or `sitl` with --record).
         #[arg(value_name = "FILE.mcap")]
         file: PathBuf,
         /// Only summarise: channels, message counts, rates, duration, metadata, completeness.
@@ -216,8 +216,7 @@ struct RecordArgs {
     /// config and model hash in its metadata. Open it in Foxglove, or `minnav replay` it.
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
-    /// How --record stores camera frames: jpeg (smallest, fastest to encode), png (lossless)
-    /// or raw.
+    /// How --record stores camera frames: jpeg (smallest), png (lossless) or raw.
     #[arg(long, value_enum, default_value_t = ImageFormat::Jpeg, requires = "record")]
     image_format: ImageFormat,
 }
