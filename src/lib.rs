@@ -4,7 +4,10 @@
 //! # Layout
 //! - [`config`]: typed TOML configuration, units in key names, validated.
 //! - [`geometry`]: camera / body FRD / local NED frames, intrinsics, the motion field (Eq. 1).
-//! - [`flow`]: `FlowField` and the `FlowEstimator` trait; `oracle` (simulator truth) and `dis`.
+//! - [`flow`]: `FlowField` and the `FlowEstimator` trait; `oracle` (simulator truth) and `dis`;
+//!   Middlebury `.flo` files (`flow::flo`).
+//! - [`dataset`]: `minnav gen-data`: image pairs with exact flow from a FlyingChairs-like 2-D
+//!   generator and from the simulator's 3-D scenes, augmented, in the Middlebury layout.
 //! - [`perception`]: free space (largest low-flow region) and the dynamic-obstacle detector.
 //! - [`control`]: navigator (explore / align / forward), dodge planner, supervisor, setpoints.
 //! - [`baseline`]: the metric-depth reference planner.
@@ -22,6 +25,7 @@ pub mod baseline;
 pub mod bench;
 pub mod config;
 pub mod control;
+pub mod dataset;
 pub mod flow;
 pub mod geometry;
 pub mod link;

@@ -139,6 +139,40 @@ enum Cmd {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Write flow training / evaluation pairs: DIR/<id>/frame1.png, frame2.png (8-bit
+    /// grayscale), flow.flo (Middlebury; unknown flow = 1e10), occlusion.png, and
+    /// DIR/manifest.json (per pair: id, generator, split). Deterministic per seed.
+    GenData {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        count: usize,
+        #[arg(long, default_value_t = 256)]
+        width: usize,
+        #[arg(long, default_value_t = 192)]
+        height: usize,
+        /// chairs: FlyingChairs-like 2-D layers; sim: the simulator's 3-D scenes; mixed: both.
+        #[arg(long, value_enum, default_value_t = minnav::dataset::Kind::Mixed)]
+        kind: minnav::dataset::Kind,
+        /// With --kind mixed: share of 3-D pairs.
+        #[arg(long, default_value_t = 0.5)]
+        sim_fraction: f64,
+        #[arg(long, default_value_t = 0.1)]
+        val_fraction: f64,
+        #[arg(long, default_value_t = 0.1)]
+        test_fraction: f64,
+        /// 3-D camera's horizontal field of view (default: camera.hfov_deg).
+        #[arg(long)]
+        hfov_deg: Option<f64>,
+        /// Write the clean renders (no photometric augmentation, blur or noise).
+        #[arg(long)]
+        no_augment: bool,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// The onboard app: camera, optical flow, MinNav, ArduCopter Guided over MAVLink
     /// (config [link], [fly]). Takes control only in GUIDED, armed and airborne.
     Fly {
@@ -477,6 +511,55 @@ fn main() -> Result<()> {
             if let Some(p) = json {
                 std::fs::write(&p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
             }
+        }
+        Cmd::GenData {
+            out,
+            seed,
+            count,
+            width,
+            height,
+            kind,
+            sim_fraction,
+            val_fraction,
+            test_fraction,
+            hfov_deg,
+            no_augment,
+            threads,
+        } => {
+            let opts = minnav::dataset::GenOptions {
+                seed,
+                count,
+                width,
+                height,
+                kind,
+                sim_fraction,
+                val_fraction,
+                test_fraction,
+                hfov_deg: hfov_deg.unwrap_or(cfg.camera.hfov_deg),
+                augment: !no_augment,
+            };
+            opts.validate()?;
+            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+            let bar = indicatif::ProgressBar::new(count as u64);
+            bar.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} pairs, {per_sec}, eta {eta}").expect("template"));
+            let t0 = std::time::Instant::now();
+            let m = minnav::dataset::generate(&out, &opts, threads, &|n| bar.set_position(n as u64))?;
+            bar.finish_and_clear();
+            let split = |s: minnav::dataset::Split| m.pairs.iter().filter(|p| p.split == s).count();
+            let sim = m.pairs.iter().filter(|p| p.generator == minnav::dataset::Generator::Sim).count();
+            println!(
+                "wrote {} pairs ({} 2-D, {} 3-D) of {}x{} to {} in {:.1} s: train {}, val {}, test {}",
+                m.pairs.len(),
+                m.pairs.len() - sim,
+                sim,
+                width,
+                height,
+                out.display(),
+                t0.elapsed().as_secs_f64(),
+                split(minnav::dataset::Split::Train),
+                split(minnav::dataset::Split::Val),
+                split(minnav::dataset::Split::Test)
+            );
         }
         Cmd::Fly {
             arm_and_takeoff,

@@ -2,6 +2,7 @@
 //! [`oracle`] (simulator ground truth) and [`dis`] (OpenCV DIS).
 
 pub mod dis;
+pub mod flo;
 pub mod oracle;
 
 use crate::sim::render::TrueFlow;

@@ -35,6 +35,9 @@ pub struct TrueFlow {
     pub occluded: Vec<bool>,
     /// The point leaves the image (or has no surface) in the second frame.
     pub out_of_view: Vec<bool>,
+    /// The flow is defined: the pixel sees a surface, and that point lies in front of the
+    /// second camera (u, v are 0 where it is not).
+    pub known: Vec<bool>,
 }
 
 /// Precomputed camera rays for one intrinsics.
@@ -169,6 +172,7 @@ pub fn true_flow(a: &Frame, b: &Frame) -> TrueFlow {
     let mut v = vec![0f32; n];
     let mut occluded = vec![false; n];
     let mut out_of_view = vec![true; n];
+    let mut known = vec![false; n];
     let rot_b = b.pose.rot_world_from_camera().inverse();
     for r in 0..k.height {
         for c in 0..k.width {
@@ -181,6 +185,7 @@ pub fn true_flow(a: &Frame, b: &Frame) -> TrueFlow {
             let pw = b.origins[oi as usize] + Vector3::new(l[0] as f64, l[1] as f64, l[2] as f64);
             let pc = rot_b * (pw - b.pose.position_ned_m);
             let Some(px) = k.project(&pc) else { continue };
+            known[i] = true;
             u[i] = (px.x - (c as f64 + 0.5)) as f32;
             v[i] = (px.y - (r as f64 + 0.5)) as f32;
             let (cb, rb) = (px.x.floor(), px.y.floor());
@@ -200,6 +205,7 @@ pub fn true_flow(a: &Frame, b: &Frame) -> TrueFlow {
         v,
         occluded,
         out_of_view,
+        known,
     }
 }
 

@@ -1,0 +1,338 @@
+//! 3-D pairs from the simulator: a random scenario's corridor (trees, boxes, gap walls, nets,
+//! floor), a camera pose inside it, and a random ego-motion over one to three camera intervals
+//! like the navigator's moves: exploration (slow diagonal), alignment (sideways), forward,
+//! dodge (fast, strongly tilting) and turns, with the tilt a quadrotor takes when it
+//! accelerates; plus independently moving balls and boxes. Flow and occlusion are the
+//! renderer's exact ones ([`crate::sim::render::true_flow`]).
+
+use super::Sample;
+use crate::geometry::{attitude_from_accel, heading_to_ned, Intrinsics, Pose, GRAVITY_M_S2};
+use crate::sim::render::{true_flow, Frame, Renderer};
+use crate::sim::rng::Rng;
+use crate::sim::scenario::{Scenario, Texture};
+use crate::sim::scene::{Category, Object, Scene, Shape};
+use nalgebra::{Point3, Vector3};
+
+/// Camera frame interval of the simulator (camera.rate_hz = 20).
+const FRAME_INTERVAL_S: f64 = 0.05;
+
+/// The ego-motion classes, as the navigator and the dodge produce them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Move {
+    Explore,
+    Align,
+    Forward,
+    Dodge,
+    Turn,
+    Random,
+}
+
+/// Everything needed to render and check one pair.
+pub struct Setup {
+    pub scene_a: Scene,
+    pub scene_b: Scene,
+    pub pose_a: Pose,
+    pub pose_b: Pose,
+    pub dt_s: f64,
+    pub movement: Move,
+}
+
+fn gauss(rng: &mut Rng) -> f64 {
+    // Irwin-Hall approximation (deterministic, cheap).
+    (0..6).map(|_| rng.unit()).sum::<f64>() - 3.0
+}
+
+/// A moving ball or box somewhere in the first camera's view, and its displacement.
+fn moving_object(rng: &mut Rng, pose: &Pose, k: &Intrinsics, dt: f64) -> (Object, Vector3<f64>) {
+    let (c, r) = (rng.range(0.1, 0.9) * k.width as f64, rng.range(0.1, 0.9) * k.height as f64);
+    let n = k.normalise(c, r);
+    let z = rng.range(0.7, 5.0);
+    let p = pose.position_ned_m + pose.camera_vec_to_world(&Vector3::new(n.x * z, n.y * z, z));
+    let size = rng.range(0.08, 0.3);
+    let dir = Vector3::new(gauss(rng), gauss(rng), gauss(rng) * 0.5).normalize();
+    let speed = rng.range(1.0, 9.0);
+    let g = Vector3::new(0.0, 0.0, GRAVITY_M_S2);
+    let disp = dir * speed * dt + 0.5 * g * dt * dt;
+    let texture = [Texture::Leather, Texture::Cardboard, Texture::Rock, Texture::Bark][rng.index(4)];
+    let shape = if rng.unit() < 0.5 {
+        Shape::Sphere { centre: p, r: size }
+    } else {
+        Shape::Obb {
+            centre: p,
+            half: Vector3::new(size, size * rng.range(0.6, 1.4), size * rng.range(0.6, 1.4)),
+            yaw: rng.range(-3.1, 3.1),
+        }
+    };
+    let h = Vector3::repeat(size * 1.5);
+    (
+        Object {
+            shape,
+            texture,
+            category: Category::Dynamic,
+            origin: p,
+            bounds: Some((p - h, p + h)),
+        },
+        disp,
+    )
+}
+
+fn shifted(o: &Object, d: Vector3<f64>) -> Object {
+    let mut o = o.clone();
+    match &mut o.shape {
+        Shape::Sphere { centre, .. } | Shape::Obb { centre, .. } => *centre += d,
+        _ => {}
+    }
+    o.origin += d;
+    o.bounds = o.bounds.map(|(a, b)| (a + d, b + d));
+    o
+}
+
+/// A random pose, motion and set of moving objects.
+pub fn setup(rng: &mut Rng, k: &Intrinsics) -> Setup {
+    let scenario = Scenario::generate(rng.next_u64());
+    let mut scene = Scene::from_scenario(&scenario);
+    // The scenario's thrown objects stay parked; ours move.
+    let c = &scenario.corridor;
+    let clear = |s: &Scene, p: &Point3<f64>| s.distance(p).0 > 0.2;
+    let mut pos = Point3::new(0.0, 0.0, -1.2);
+    for _ in 0..200 {
+        let p = Point3::new(
+            rng.range(-1.0, c.length_m - 1.0),
+            rng.range(-c.width_m / 2.0 + 0.3, c.width_m / 2.0 - 0.3),
+            -rng.range(0.35, c.height_m - 0.35),
+        );
+        if clear(&scene, &p) {
+            pos = p;
+            break;
+        }
+    }
+    let yaw = if rng.unit() < 0.7 {
+        gauss(rng) * 0.45
+    } else {
+        rng.range(-std::f64::consts::PI, std::f64::consts::PI)
+    };
+    let skip = [1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 3.0][rng.index(7)];
+    let dt = skip * FRAME_INTERVAL_S;
+    let movement = [
+        Move::Explore,
+        Move::Explore,
+        Move::Align,
+        Move::Align,
+        Move::Forward,
+        Move::Forward,
+        Move::Forward,
+        Move::Dodge,
+        Move::Turn,
+        Move::Random,
+    ][rng.index(10)];
+    let pm = |rng: &mut Rng| rng.sign();
+    // Body-heading frame (forward, right, down): velocity, acceleration, jerk; yaw rate.
+    let (v, a, j, yaw_rate) = match movement {
+        Move::Explore => {
+            let s = rng.range(0.7, 1.6);
+            (
+                Vector3::new(rng.range(-0.05, 0.05), 0.3 * s * pm(rng), 0.12 * s * pm(rng)),
+                Vector3::new(0.0, rng.range(-1.5, 1.5), rng.range(-0.5, 0.5)),
+                Vector3::new(0.0, rng.range(-10.0, 10.0), 0.0),
+                rng.range(-0.05, 0.05),
+            )
+        }
+        Move::Align => (
+            Vector3::new(rng.range(0.0, 0.6), rng.range(-1.2, 1.2), rng.range(-0.5, 0.5)),
+            Vector3::new(rng.range(-1.0, 1.0), rng.range(-3.0, 3.0), rng.range(-1.0, 1.0)),
+            Vector3::new(rng.range(-10.0, 10.0), rng.range(-20.0, 20.0), 0.0),
+            rng.range(-0.2, 0.2),
+        ),
+        Move::Forward => (
+            Vector3::new(rng.range(0.3, 2.2), rng.range(-0.3, 0.3), rng.range(-0.2, 0.2)),
+            Vector3::new(rng.range(-2.5, 2.5), rng.range(-1.0, 1.0), rng.range(-0.5, 0.5)),
+            Vector3::new(rng.range(-20.0, 20.0), rng.range(-10.0, 10.0), 0.0),
+            rng.range(-0.3, 0.3),
+        ),
+        Move::Dodge => (
+            Vector3::new(rng.range(0.0, 1.5), rng.range(0.5, 3.0) * pm(rng), rng.range(-1.0, 1.0)),
+            Vector3::new(rng.range(-3.0, 3.0), rng.range(4.0, 10.0) * pm(rng), rng.range(-3.0, 3.0)),
+            Vector3::new(rng.range(-40.0, 40.0), rng.range(-80.0, 80.0), rng.range(-20.0, 20.0)),
+            rng.range(-0.3, 0.3),
+        ),
+        Move::Turn => (
+            Vector3::new(rng.range(-0.1, 0.3), rng.range(-0.1, 0.1), rng.range(-0.1, 0.1)),
+            Vector3::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5), 0.0),
+            Vector3::zeros(),
+            rng.range(0.4, 1.6) * pm(rng),
+        ),
+        Move::Random => (
+            Vector3::new(rng.range(-0.5, 2.0), rng.range(-1.5, 1.5), rng.range(-0.8, 0.8)),
+            Vector3::new(rng.range(-5.0, 5.0), rng.range(-5.0, 5.0), rng.range(-2.0, 2.0)),
+            Vector3::new(rng.range(-40.0, 40.0), rng.range(-40.0, 40.0), rng.range(-20.0, 20.0)),
+            rng.range(-1.2, 1.2),
+        ),
+    };
+    let to_ned = |b: &Vector3<f64>, yaw: f64| heading_to_ned(b, yaw);
+    let att_a = attitude_from_accel(&to_ned(&a, yaw), yaw);
+    let yaw_b = yaw + yaw_rate * dt;
+    let a_b = a + j * dt;
+    let att_b = attitude_from_accel(&to_ned(&a_b, yaw_b), yaw_b);
+    let mut pos_b = pos + to_ned(&(v * dt + 0.5 * a * dt * dt), yaw);
+    if !clear(&scene, &pos_b) {
+        pos_b = pos;
+    }
+    let pose_a = Pose::new(pos, att_a);
+    let pose_b = Pose::new(pos_b, att_b);
+    let n_moving = [0usize, 0, 0, 0, 1, 1, 1, 2, 2, 3][rng.index(10)];
+    let mut moving = Vec::new();
+    for _ in 0..n_moving {
+        let (o, d) = moving_object(rng, &pose_a, k, dt);
+        // Keep clear of the camera in both frames.
+        let o_b = shifted(&o, d);
+        if o.shape.distance(&pos) > 0.3 && o_b.shape.distance(&pos_b) > 0.3 {
+            moving.push((o, o_b));
+        }
+    }
+    let mut scene_b = scene.clone();
+    for (o, o_b) in moving {
+        scene.objects.push(o);
+        scene_b.objects.push(o_b);
+    }
+    Setup {
+        scene_a: scene,
+        scene_b,
+        pose_a,
+        pose_b,
+        dt_s: dt,
+        movement,
+    }
+}
+
+/// Render at `ss` times the resolution and average `ss` x `ss` blocks (anti-aliasing); the
+/// block centres are the low-resolution pixel centres, so the flow stays exact.
+fn render_image(scene: &Scene, pose: &Pose, k: &Intrinsics, hfov_deg: f64, ss: usize) -> Vec<f32> {
+    let hi = Intrinsics::from_hfov(k.width * ss, k.height * ss, hfov_deg);
+    let f = Renderer::new(hi).render(scene, pose, 0.0, true, true);
+    let mut out = vec![0f32; k.width * k.height];
+    let norm = 1.0 / (255.0 * (ss * ss) as f32);
+    for r in 0..k.height * ss {
+        for c in 0..k.width * ss {
+            out[(r / ss) * k.width + c / ss] += f.image[r * hi.width + c] as f32 * norm;
+        }
+    }
+    out
+}
+
+/// Geometry-only render (depth, object, local point) for the exact flow.
+fn geometry(scene: &Scene, pose: &Pose, k: &Intrinsics, t: f64) -> Frame {
+    Renderer::new(*k).render(scene, pose, t, false, true)
+}
+
+/// A clean pair at `width` x `height` with the given horizontal field of view. Images are
+/// point-sampled like the simulator's camera (`supersample` 1) or anti-aliased.
+pub fn sample(rng: &mut Rng, width: usize, height: usize, hfov_deg: f64, supersample: usize) -> (Sample, Move) {
+    let k = Intrinsics::from_hfov(width, height, hfov_deg);
+    let s = setup(rng, &k);
+    let ga = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
+    let gb = geometry(&s.scene_b, &s.pose_b, &k, s.dt_s);
+    let tf = true_flow(&ga, &gb);
+    let ss = supersample.max(1);
+    let frame1 = render_image(&s.scene_a, &s.pose_a, &k, hfov_deg, ss);
+    let frame2 = render_image(&s.scene_b, &s.pose_b, &k, hfov_deg, ss);
+    let n = width * height;
+    let mut u = tf.u;
+    let mut v = tf.v;
+    for i in 0..n {
+        if !tf.known[i] {
+            u[i] = crate::flow::flo::UNKNOWN;
+            v[i] = crate::flow::flo::UNKNOWN;
+        }
+    }
+    let occluded = (0..n).map(|i| tf.occluded[i] || tf.out_of_view[i]).collect();
+    (
+        Sample {
+            width,
+            height,
+            frame1,
+            frame2,
+            u,
+            v,
+            occluded,
+        },
+        s.movement,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Nearest hit of the ray from `o` along `d` in `scene`: (ray parameter, object index).
+    fn first_hit(scene: &Scene, o: &Point3<f64>, d: &Vector3<f64>) -> Option<(f64, usize)> {
+        scene
+            .objects
+            .iter()
+            .enumerate()
+            .filter_map(|(i, ob)| ob.shape.intersect(o, d).map(|t| (t, i)))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+
+    #[test]
+    fn flow_lands_on_the_same_surface_point_where_it_is_visible() {
+        // Cast a ray from the second camera through each visible pixel's flow target: it must
+        // hit the same object at the same (moved) surface point the first camera saw.
+        let k = Intrinsics::from_hfov(64, 48, 80.0);
+        let (mut checked, mut bad) = (0usize, 0usize);
+        let mut moves = std::collections::BTreeSet::new();
+        for seed in 0..16 {
+            let mut rng = Rng::new(seed);
+            let s = setup(&mut rng, &k);
+            moves.insert(format!("{:?}", s.movement));
+            let ga = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
+            let gb = geometry(&s.scene_b, &s.pose_b, &k, s.dt_s);
+            let tf = true_flow(&ga, &gb);
+            let rot_a = s.pose_a.rot_world_from_camera();
+            let rot_b = s.pose_b.rot_world_from_camera();
+            for r in (0..k.height).step_by(2) {
+                for c in (0..k.width).step_by(2) {
+                    let i = r * k.width + c;
+                    if !tf.known[i] || tf.occluded[i] || tf.out_of_view[i] {
+                        continue;
+                    }
+                    let da = rot_a * k.ray(c, r);
+                    let (ta, oa) = first_hit(&s.scene_a, &s.pose_a.position_ned_m, &da).expect("seen");
+                    assert_eq!(oa, ga.object[i] as usize);
+                    let pa = s.pose_a.position_ned_m + da * ta;
+                    let moved = pa + (s.scene_b.objects[oa].origin - s.scene_a.objects[oa].origin);
+                    let n = k.normalise(c as f64 + 0.5 + tf.u[i] as f64, r as f64 + 0.5 + tf.v[i] as f64);
+                    let db = rot_b * Vector3::new(n.x, n.y, 1.0).normalize();
+                    let Some((tb, ob)) = first_hit(&s.scene_b, &s.pose_b.position_ned_m, &db) else {
+                        bad += 1;
+                        continue;
+                    };
+                    let pb = s.pose_b.position_ned_m + db * tb;
+                    checked += 1;
+                    if ob != oa || (pb - moved).norm() > 1e-3 * (1.0 + tb) {
+                        bad += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 3000, "{checked}");
+        // Misses are pixels whose target lies within a fraction of a pixel of an occluding
+        // edge (the occlusion test samples the second depth map at the target's pixel).
+        assert!((bad as f64) < 0.01 * checked as f64, "{bad} of {checked} off the surface");
+        assert!(moves.len() >= 4, "varied motions: {moves:?}");
+    }
+
+    #[test]
+    fn supersampled_images_keep_pixel_centres() {
+        // A 2x2 block average of a fronto-parallel plane's render must equal the low
+        // resolution render where the texture is smooth: mean difference small.
+        let k = Intrinsics::from_hfov(48, 36, 80.0);
+        let mut rng = Rng::new(5);
+        let s = setup(&mut rng, &k);
+        let a = render_image(&s.scene_a, &s.pose_a, &k, 80.0, 1);
+        let b = render_image(&s.scene_a, &s.pose_a, &k, 80.0, 2);
+        let mad = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;
+        // Shifting by one pixel is much worse than supersampling.
+        let shifted = a.iter().skip(1).zip(&b).map(|(x, y)| (x - y).abs()).sum::<f32>() / (a.len() - 1) as f32;
+        assert!(mad < 0.7 * shifted, "{mad} vs shifted {shifted}");
+    }
+}
