@@ -3,7 +3,10 @@
 # OpenCV bindings), OpenCV 4.6 from Debian, and Python 3 with a virtual environment in .venv
 # (ignored by git) holding the test peers: pymavlink (the wire-level test decodes our MAVLink
 # bytes with it), Python's `mcap` reader and Foxglove's schema definitions (the recording
-# interoperability test). Rust comes from rustup (https://rustup.rs).
+# interoperability test), `onnx` (tests build tiny models with it), and ONNX Runtime from the
+# `onnxruntime` wheel, whose libonnxruntime.so the `onnx` flow estimator loads at run time
+# (found under .venv/lib/python3*/site-packages/onnxruntime/capi/). Rust comes from rustup
+# (https://rustup.rs).
 set -euo pipefail
 need=()
 for p in build-essential pkg-config clang libclang-dev libopencv-dev python3 python3-venv; do
@@ -20,7 +23,12 @@ if ! command -v cargo >/dev/null 2>&1; then
     exit 1
 fi
 venv="$(dirname "$0")/../.venv"
-if ! "$venv/bin/python" -c "import mcap, foxglove_schemas_protobuf, pymavlink" >/dev/null 2>&1; then
+pins=(mcap==1.6.0 foxglove-schemas-protobuf==0.4.0 pymavlink==2.4.50 numpy==2.1.3 onnx==1.17.0 onnxruntime==1.20.1)
+if ! "$venv/bin/python" -c "
+import importlib.metadata as m, sys
+want = dict(p.split('==') for p in sys.argv[1:])
+sys.exit(any(m.version(k) != v for k, v in want.items()))
+" "${pins[@]}" >/dev/null 2>&1; then
     python3 -m venv "$venv"
-    "$venv/bin/pip" install -q mcap==1.6.0 foxglove-schemas-protobuf==0.4.0 pymavlink==2.4.50
+    "$venv/bin/python" -m pip install -q "${pins[@]}"
 fi

@@ -90,6 +90,18 @@ pub struct FlowConfig {
     pub dis_preset: String,
     /// DIS: sigma per pixel of forward-backward inconsistency.
     pub dis_fb_gain: f64,
+    /// Farneback: sigma per pixel of forward-backward inconsistency.
+    pub farneback_fb_gain: f64,
+    /// The flow network (ONNX). A relative path is looked up under the working directory, the
+    /// executable's directory and its parents, then the source tree.
+    pub onnx_model_path: String,
+    /// ONNX Runtime's libonnxruntime.so; empty: `ORT_DYLIB_PATH`, then the `.venv` that
+    /// scripts/setup-debian.sh fills (see [`crate::flow::onnx`]).
+    pub onnx_runtime_path: String,
+    /// "cpu", "cuda" or "tensorrt".
+    pub onnx_execution_provider: String,
+    /// ONNX Runtime intra-op threads (0: its default, all cores).
+    pub onnx_threads: usize,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -424,6 +436,22 @@ impl Config {
         pos("flow.oracle_occlusion_sigma_px", f.oracle_occlusion_sigma_px)?;
         nonneg("flow.oracle_boundary_gain", f.oracle_boundary_gain)?;
         pos("flow.dis_fb_gain", f.dis_fb_gain)?;
+        pos("flow.farneback_fb_gain", f.farneback_fb_gain)?;
+        if f.onnx_model_path.trim().is_empty() {
+            return Err(ConfigError::Invalid {
+                key: "flow.onnx_model_path",
+                value: "\"\"".into(),
+                fix: "give the model file, e.g. \"models/minnav_flow.onnx\"".into(),
+            });
+        }
+        if !["cpu", "cuda", "tensorrt"].contains(&f.onnx_execution_provider.as_str()) {
+            return Err(ConfigError::Invalid {
+                key: "flow.onnx_execution_provider",
+                value: format!("{:?}", f.onnx_execution_provider),
+                fix: "must be \"cpu\", \"cuda\" or \"tensorrt\"".into(),
+            });
+        }
+        range("flow.onnx_threads", f.onnx_threads as f64, 0.0, 256.0)?;
         if !["ultrafast", "fast", "medium"].contains(&f.dis_preset.as_str()) {
             return Err(ConfigError::Invalid {
                 key: "flow.dis_preset",

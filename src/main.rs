@@ -123,7 +123,8 @@ enum Cmd {
         #[arg(long, default_value = "0..100")]
         seeds: String,
         /// Comma-separated methods: depth-baseline, minnav-oracle, minnav-oracle-no-explore,
-        /// minnav-dis, minnav-dis-no-explore.
+        /// minnav-dis, minnav-dis-no-explore, minnav-farneback(-no-explore), minnav-onnx,
+        /// minnav-onnx-no-explore (the network, models/minnav_flow.onnx).
         #[arg(
             long,
             default_value = "depth-baseline,minnav-oracle,minnav-oracle-no-explore,minnav-dis,minnav-dis-no-explore"
@@ -172,6 +173,47 @@ enum Cmd {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+    },
+    /// Optical flow between two images: writes DIR/flow.png (Middlebury colour wheel),
+    /// DIR/uncertainty.png (heat map of sigma), DIR/flow.flo and DIR/uncertainty.flo
+    /// (sigma_u, sigma_v in pixels, as a .flo).
+    Flow {
+        /// First image (any format OpenCV reads; colour is converted to gray).
+        a: PathBuf,
+        /// Second image, same size.
+        b: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, value_enum, default_value_t = FlowKind::Dis)]
+        flow: FlowKind,
+        /// Flow magnitude at full colour saturation, pixels (default: the largest in the field).
+        #[arg(long)]
+        max_flow_px: Option<f32>,
+        /// Sigma shown brightest in the heat map, pixels (default: its 99th percentile).
+        #[arg(long)]
+        max_sigma_px: Option<f32>,
+    },
+    /// Score flow estimators on a directory of pairs (<pair>/frame1.png, frame2.png, flow.flo;
+    /// occlusion.png optional): EPE, Fl-all, EPE on visible pixels, Spearman(sigma, error),
+    /// sparsification curve and AUSE, side by side. Unknown ground truth (> 1e9) is skipped.
+    EvalFlow {
+        dir: PathBuf,
+        /// Estimators, comma-separated or repeated (default: dis, farneback, and onnx when the
+        /// model file exists).
+        #[arg(long, value_enum, value_delimiter = ',')]
+        flow: Vec<FlowKind>,
+        /// Only the pairs the manifest (DIR/manifest.json from gen-data) puts in this split.
+        #[arg(long, value_enum)]
+        split: Option<minnav::dataset::Split>,
+        /// Score at most this many pairs (the first in path order).
+        #[arg(long)]
+        limit: Option<usize>,
+        /// Write the report as JSON (per estimator: name, epe, fl_all (percent), spearman, ...).
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+        /// Count a pair an estimator fails on instead of stopping.
+        #[arg(long)]
+        keep_going: bool,
     },
     /// The onboard app: camera, optical flow, MinNav, ArduCopter Guided over MAVLink
     /// (config [link], [fly]). Takes control only in GUIDED, armed and airborne.
@@ -291,6 +333,7 @@ fn main() -> Result<()> {
             let method = if depth_baseline {
                 Method::DepthBaseline
             } else {
+                minnav::flow::build(flow, &cfg.flow).with_context(|| format!("--flow {}", flow.name()))?;
                 Method::MinNav {
                     flow,
                     explore: !no_explore,
@@ -498,8 +541,22 @@ fn main() -> Result<()> {
             let seeds = parse_seeds(&seeds)?;
             let ms: Vec<Method> = methods
                 .split(',')
-                .map(|m| Method::parse(m.trim()).with_context(|| format!("unknown method {m:?}; use depth-baseline, minnav-oracle, minnav-oracle-no-explore, minnav-dis or minnav-dis-no-explore")))
+                .map(|m| {
+                    Method::parse(m.trim()).with_context(|| {
+                        format!(
+                            "unknown method {m:?}; use one of {}",
+                            Method::all().iter().map(|m| m.name()).collect::<Vec<_>>().join(", ")
+                        )
+                    })
+                })
                 .collect::<Result<_>>()?;
+            // Fail before the suite, not once per scene, when an estimator cannot be built
+            // (the network's model or runtime missing).
+            for m in &ms {
+                if let Method::MinNav { flow, .. } = m {
+                    minnav::flow::build(*flow, &cfg.flow).with_context(|| format!("method {}", m.name()))?;
+                }
+            }
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
             let report = bench::run_suite(&cfg, seeds, &ms, threads, true);
             let table = bench::markdown(&report);
@@ -560,6 +617,103 @@ fn main() -> Result<()> {
                 split(minnav::dataset::Split::Val),
                 split(minnav::dataset::Split::Test)
             );
+        }
+        Cmd::Flow {
+            a,
+            b,
+            out,
+            flow,
+            max_flow_px,
+            max_sigma_px,
+        } => {
+            let (wa, ha, da) = minnav::dataset::read_gray(&a)?;
+            let (wb, hb, db) = minnav::dataset::read_gray(&b)?;
+            if (wa, ha) != (wb, hb) {
+                bail!(
+                    "{} is {wa}x{ha} but {} is {wb}x{hb}: the two frames must have the same size",
+                    a.display(),
+                    b.display()
+                );
+            }
+            let mut est = minnav::flow::build(flow, &cfg.flow).with_context(|| format!("--flow {}", flow.name()))?;
+            let pair = minnav::flow::FramePair {
+                prev: minnav::flow::Gray {
+                    width: wa,
+                    height: ha,
+                    data: &da,
+                },
+                next: minnav::flow::Gray {
+                    width: wb,
+                    height: hb,
+                    data: &db,
+                },
+                t_prev: 0.0,
+                t_next: 1.0,
+                truth: None,
+            };
+            let t0 = std::time::Instant::now();
+            let f = est.estimate(&pair).with_context(|| format!("--flow {}", flow.name()))?;
+            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let (rgb, rad) = minnav::flow::viz::flow_rgb(&f.u, &f.v, max_flow_px);
+            minnav::flow::viz::write_rgb_png(&out.join("flow.png"), wa, ha, &rgb)?;
+            let sigma: Vec<f32> = f.sigma_u.iter().zip(&f.sigma_v).map(|(x, y)| x.hypot(*y)).collect();
+            let mut sorted = sigma.clone();
+            sorted.sort_by(f32::total_cmp);
+            let p99 = sorted[(sorted.len() - 1) * 99 / 100];
+            let smax = max_sigma_px.unwrap_or(p99).max(1e-3);
+            minnav::flow::viz::write_sigma_png(&out.join("uncertainty.png"), wa, ha, &sigma, smax)?;
+            minnav::flow::flo::Flo::new(wa, ha, f.u.clone(), f.v.clone())?.write(&out.join("flow.flo"))?;
+            minnav::flow::flo::Flo::new(wa, ha, f.sigma_u.clone(), f.sigma_v.clone())?.write(&out.join("uncertainty.flo"))?;
+            let mean = f.u.iter().zip(&f.v).map(|(u, v)| u.hypot(*v) as f64).sum::<f64>() / f.u.len() as f64;
+            println!("{}x{} px, flow {} in {ms:.1} ms", wa, ha, est.name());
+            println!("flow: mean {mean:.2} px, largest {rad:.2} px (full saturation in flow.png at {rad:.2} px)");
+            println!(
+                "sigma: mean {:.3} px, 99th percentile {p99:.3} px (brightest in uncertainty.png at {smax:.3} px)",
+                sigma.iter().map(|s| *s as f64).sum::<f64>() / sigma.len() as f64
+            );
+            println!("wrote {}/flow.png, uncertainty.png, flow.flo, uncertainty.flo", out.display());
+        }
+        Cmd::EvalFlow {
+            dir,
+            flow,
+            split,
+            limit,
+            json,
+            keep_going,
+        } => {
+            let kinds = if flow.is_empty() {
+                let mut k = vec![FlowKind::Dis, FlowKind::Farneback];
+                match minnav::flow::onnx::resolve_model(&cfg.flow.onnx_model_path) {
+                    Ok(_) => k.insert(0, FlowKind::Onnx),
+                    Err(_) => eprintln!("note: no flow model at {} yet; scoring dis and farneback", cfg.flow.onnx_model_path),
+                }
+                k
+            } else {
+                flow
+            };
+            if kinds.contains(&FlowKind::Oracle) {
+                bail!("--flow oracle needs the simulator's ground truth, which a directory of image pairs has not got; use onnx, dis or farneback");
+            }
+            let mut ests = kinds
+                .iter()
+                .map(|k| minnav::flow::build(*k, &cfg.flow).with_context(|| format!("--flow {}", k.name())))
+                .collect::<Result<Vec<_>>>()?;
+            let mut pairs = minnav::flow::eval::find_pairs(&dir, split)?;
+            if let Some(n) = limit {
+                if n == 0 {
+                    bail!("--limit 0: give at least 1");
+                }
+                pairs.truncate(n);
+            }
+            let bar = indicatif::ProgressBar::new(pairs.len() as u64);
+            bar.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} pairs, eta {eta}").expect("template"));
+            let report = minnav::flow::eval::evaluate(&dir, split, &pairs, &mut ests, keep_going, &|n| bar.set_position(n as u64))?;
+            bar.finish_and_clear();
+            print!("{report}");
+            if let Some(p) = json {
+                std::fs::write(&p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+            }
         }
         Cmd::Fly {
             arm_and_takeoff,

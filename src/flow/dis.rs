@@ -53,6 +53,42 @@ fn bilinear(f: &[Vec2f], w: usize, h: usize, x: f32, y: f32) -> Option<[f32; 2]>
     Some(out)
 }
 
+/// The forward flow with its forward-backward consistency as uncertainty: sigma = 0.05 px +
+/// `gain` * |forward + backward sampled where the forward flow lands|, per component; one
+/// pixel more where the flow leaves the image (no check possible). Shared by DIS and Farneback.
+pub fn forward_backward(fwd: &[Vec2f], bwd: &[Vec2f], w: usize, h: usize, gain: f32, pair: &FramePair) -> FlowField {
+    let n = w * h;
+    let (mut u, mut v, mut su, mut sv) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
+    for r in 0..h {
+        for c in 0..w {
+            let i = r * w + c;
+            let f = fwd[i];
+            u[i] = f[0];
+            v[i] = f[1];
+            match bilinear(bwd, w, h, c as f32 + f[0], r as f32 + f[1]) {
+                Some(bk) => {
+                    su[i] = 0.05 + gain * (f[0] + bk[0]).abs();
+                    sv[i] = 0.05 + gain * (f[1] + bk[1]).abs();
+                }
+                None => {
+                    su[i] = 0.05 + gain;
+                    sv[i] = 0.05 + gain;
+                }
+            }
+        }
+    }
+    FlowField {
+        width: w,
+        height: h,
+        t: pair.t_next,
+        dt_s: pair.t_next - pair.t_prev,
+        u,
+        v,
+        sigma_u: su,
+        sigma_v: sv,
+    }
+}
+
 impl FlowEstimator for DisFlow {
     fn name(&self) -> &'static str {
         "dis"
@@ -69,38 +105,7 @@ impl FlowEstimator for DisFlow {
         }
         let fwd = self.calc(a, b)?;
         let bwd = self.calc(b, a)?;
-        let (w, h) = (a.width, a.height);
-        let n = w * h;
-        let (mut u, mut v, mut su, mut sv) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
-        for r in 0..h {
-            for c in 0..w {
-                let i = r * w + c;
-                let f = fwd[i];
-                u[i] = f[0];
-                v[i] = f[1];
-                match bilinear(&bwd, w, h, c as f32 + f[0], r as f32 + f[1]) {
-                    Some(bk) => {
-                        su[i] = 0.05 + self.fb_gain * (f[0] + bk[0]).abs();
-                        sv[i] = 0.05 + self.fb_gain * (f[1] + bk[1]).abs();
-                    }
-                    None => {
-                        // Leaves the image: no consistency check possible; one pixel of doubt.
-                        su[i] = 0.05 + self.fb_gain;
-                        sv[i] = 0.05 + self.fb_gain;
-                    }
-                }
-            }
-        }
-        let out = FlowField {
-            width: w,
-            height: h,
-            t: pair.t_next,
-            dt_s: pair.t_next - pair.t_prev,
-            u,
-            v,
-            sigma_u: su,
-            sigma_v: sv,
-        };
+        let out = forward_backward(&fwd, &bwd, a.width, a.height, self.fb_gain, pair);
         out.check()?;
         Ok(out)
     }

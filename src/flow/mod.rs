@@ -1,9 +1,16 @@
 //! Optical flow with per-pixel uncertainty, and the estimators behind one trait:
-//! [`oracle`] (simulator ground truth) and [`dis`] (OpenCV DIS).
+//! [`oracle`] (simulator ground truth), [`dis`] (OpenCV DIS), [`farneback`] (OpenCV
+//! Farneback) and [`onnx`] (the flow network through ONNX Runtime); Middlebury `.flo` files
+//! ([`flo`]), pictures of flow ([`viz`]) and the evaluation behind `minnav eval-flow`
+//! ([`eval`]).
 
 pub mod dis;
+pub mod eval;
+pub mod farneback;
 pub mod flo;
+pub mod onnx;
 pub mod oracle;
+pub mod viz;
 
 use crate::sim::render::TrueFlow;
 
@@ -82,6 +89,8 @@ pub enum FlowError {
     SizeMismatch(usize, usize, usize, usize),
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
+    #[error(transparent)]
+    Onnx(#[from] onnx::OnnxError),
 }
 
 /// A flow + uncertainty estimator.
@@ -100,11 +109,30 @@ pub enum FlowKind {
     Oracle,
     /// OpenCV DIS; uncertainty from forward-backward consistency.
     Dis,
+    /// OpenCV Farneback; uncertainty from forward-backward consistency.
+    Farneback,
+    /// The flow + uncertainty network (flow.onnx_model_path) through ONNX Runtime.
+    Onnx,
+}
+
+impl FlowKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            FlowKind::Oracle => "oracle",
+            FlowKind::Dis => "dis",
+            FlowKind::Farneback => "farneback",
+            FlowKind::Onnx => "onnx",
+        }
+    }
+
+    pub const ALL: [FlowKind; 4] = [FlowKind::Oracle, FlowKind::Dis, FlowKind::Farneback, FlowKind::Onnx];
 }
 
 pub fn build(kind: FlowKind, cfg: &crate::config::FlowConfig) -> Result<Box<dyn FlowEstimator>, FlowError> {
     Ok(match kind {
         FlowKind::Oracle => Box::new(oracle::OracleFlow::new(cfg)),
         FlowKind::Dis => Box::new(dis::DisFlow::new(cfg)?),
+        FlowKind::Farneback => Box::new(farneback::FarnebackFlow::new(cfg)),
+        FlowKind::Onnx => Box::new(onnx::OnnxFlow::new(cfg)?),
     })
 }

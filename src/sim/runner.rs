@@ -36,40 +36,29 @@ impl Method {
         match self {
             Method::DepthBaseline => "depth-baseline".into(),
             Method::MinNav { flow, explore } => {
-                let f = match flow {
-                    FlowKind::Oracle => "oracle",
-                    FlowKind::Dis => "dis",
-                };
                 if *explore {
-                    format!("minnav-{f}")
+                    format!("minnav-{}", flow.name())
                 } else {
-                    format!("minnav-{f}-no-explore")
+                    format!("minnav-{}-no-explore", flow.name())
                 }
             }
         }
     }
 
+    /// Every method: the depth baseline, then MinNav with each flow estimator, with and
+    /// without exploration.
+    pub fn all() -> Vec<Method> {
+        let mut v = vec![Method::DepthBaseline];
+        for flow in FlowKind::ALL {
+            for explore in [true, false] {
+                v.push(Method::MinNav { flow, explore });
+            }
+        }
+        v
+    }
+
     pub fn parse(s: &str) -> Option<Self> {
-        let all = [
-            Method::DepthBaseline,
-            Method::MinNav {
-                flow: FlowKind::Oracle,
-                explore: true,
-            },
-            Method::MinNav {
-                flow: FlowKind::Oracle,
-                explore: false,
-            },
-            Method::MinNav {
-                flow: FlowKind::Dis,
-                explore: true,
-            },
-            Method::MinNav {
-                flow: FlowKind::Dis,
-                explore: false,
-            },
-        ];
-        all.into_iter().find(|m| m.name() == s)
+        Self::all().into_iter().find(|m| m.name() == s)
     }
 }
 
