@@ -74,7 +74,7 @@ fn output_is_the_models_function_of_each_pixel_at_any_size() {
     let mut est = load("affine.onnx").unwrap();
     let info = est.info().clone();
     assert_eq!(info.frame_channels, 3);
-    assert_eq!(info.pad_multiple, 32);
+    assert_eq!(info.size_multiple, 32);
     assert!(info.runtime.contains("libonnxruntime"), "{}", info.runtime);
     // Not multiples of 32 (padded, then cropped), one that is, and a tiny one; the same session.
     for (w, h) in [(70, 50), (64, 64), (33, 17), (5, 3)] {
@@ -109,7 +109,7 @@ fn plain_sigma_rgb_two_channel_and_padding_metadata() {
     }
 
     let mut est = load("pad64.onnx").unwrap();
-    assert_eq!(est.info().pad_multiple, 64);
+    assert_eq!(est.info().size_multiple, 64);
     let f = estimate(&mut est, &a, &b, w, h).unwrap();
     assert!((f.v[7] - 10.0 * (b[7] as f32 - a[7] as f32) / 255.0).abs() < 1e-4);
 }

@@ -8,7 +8,10 @@
 //! DIR/manifest.json            format, options, and per pair: id, generator, split, stats
 //! DIR/<id>/frame1.png          8-bit grayscale, one channel
 //! DIR/<id>/frame2.png
-//! DIR/<id>/flow.flo            frame1 -> frame2, pixels; unknown flow = 1e10 (over 1e9)
+//! DIR/<id>/flow.flo            frame1 -> frame2, pixels; unknown flow = 1e10 (over 1e9):
+//!                              3-D pixels that see no surface, whose point is behind the
+//!                              second camera, or that leave the image for a target more than
+//!                              the image's larger side away (near the image plane)
 //! DIR/<id>/occlusion.png       255 where the frame1 pixel is not visible in frame2
 //!                              (hidden by something nearer, or out of the image), else 0
 //! ```

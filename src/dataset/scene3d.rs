@@ -15,6 +15,8 @@ use nalgebra::{Point3, Vector3};
 
 /// Camera frame interval of the simulator (camera.rate_hz = 20).
 const FRAME_INTERVAL_S: f64 = 0.05;
+/// Largest displacement of a moving object between the two frames (9 m/s over one interval).
+const MAX_OBJECT_STEP_M: f64 = 0.45;
 
 /// The ego-motion classes, as the navigator and the dodge produce them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -52,7 +54,9 @@ fn moving_object(rng: &mut Rng, pose: &Pose, k: &Intrinsics, dt: f64) -> (Object
     let dir = Vector3::new(gauss(rng), gauss(rng), gauss(rng) * 0.5).normalize();
     let speed = rng.range(1.0, 9.0);
     let g = Vector3::new(0.0, 0.0, GRAVITY_M_S2);
-    let disp = dir * speed * dt + 0.5 * g * dt * dt;
+    // At most MAX_OBJECT_STEP_M between the frames: faster objects over skipped frames would
+    // leave the image and only add flow no estimator can match.
+    let disp = dir * (speed * dt).min(MAX_OBJECT_STEP_M) + 0.5 * g * dt * dt;
     let texture = [Texture::Leather, Texture::Cardboard, Texture::Rock, Texture::Bark][rng.index(4)];
     let shape = if rng.unit() < 0.5 {
         Shape::Sphere { centre: p, r: size }
@@ -238,8 +242,11 @@ pub fn sample(rng: &mut Rng, width: usize, height: usize, hfov_deg: f64, supersa
     let n = width * height;
     let mut u = tf.u;
     let mut v = tf.v;
+    // A point that leaves the image for a target more than a frame away is near the second
+    // camera's image plane: its flow is ill-conditioned, so it counts as unknown.
+    let far = width.max(height) as f32;
     for i in 0..n {
-        if !tf.known[i] {
+        if !tf.known[i] || (tf.out_of_view[i] && u[i].hypot(v[i]) > far) {
             u[i] = crate::flow::flo::UNKNOWN;
             v[i] = crate::flow::flo::UNKNOWN;
         }

@@ -21,8 +21,11 @@
 //!   `flow_x,flow_y,log_sigma_x,log_sigma_y`. Needs `flow_x`, `flow_y` (pixels of the input,
 //!   frame 1 to frame 2) and either `log_sigma_x`, `log_sigma_y` (sigma = exp) or `sigma_x`,
 //!   `sigma_y` (pixels).
-//! - optional `minnav.pad_multiple` (default 32): H and W are padded (edge pixels repeated, at
+//! - optional `minnav.size_multiple` (default 32): H and W are padded (edge pixels repeated, at
 //!   the bottom and right) to a multiple of it, and the output is cropped back.
+//!
+//! Other `minnav.*` keys (variant, parameter count, training steps, validation EPE, units) are
+//! descriptive and not read.
 //!
 //! Input: one float32 NCHW tensor `[1, 2 * c, H, W]` with frame 1's `c` channels first, `c` = 1
 //! or 3 from the model's input shape; H and W dynamic. Output (the first): `[1, channels of the
@@ -40,7 +43,7 @@ use std::sync::OnceLock;
 /// Metadata keys.
 pub const KEY_NORMALISATION: &str = "minnav.input_normalisation";
 pub const KEY_LAYOUT: &str = "minnav.output_layout";
-pub const KEY_PAD: &str = "minnav.pad_multiple";
+pub const KEY_SIZE_MULTIPLE: &str = "minnav.size_multiple";
 
 #[derive(Debug, thiserror::Error)]
 pub enum OnnxError {
@@ -146,7 +149,7 @@ pub struct ModelInfo {
     pub path: PathBuf,
     pub normalisation: Normalisation,
     pub layout: Layout,
-    pub pad_multiple: usize,
+    pub size_multiple: usize,
     /// Channels per frame the model takes (1 or 3).
     pub frame_channels: usize,
     pub input_name: String,
@@ -379,7 +382,7 @@ impl OnnxFlow {
 
     /// Run the network on two 8-bit frames: (u, v, sigma_u, sigma_v) at the frames' size.
     pub fn infer(&mut self, a: &[u8], b: &[u8], w: usize, h: usize) -> Result<[Vec<f32>; 4], FlowError> {
-        let m = self.info.pad_multiple;
+        let m = self.info.size_multiple;
         let (pw, ph) = (w.div_ceil(m) * m, h.div_ceil(m) * m);
         let c = self.info.frame_channels;
         let scale = 1.0 / self.info.normalisation.divisor;
@@ -471,14 +474,14 @@ fn inspect(session: &Session, model: &Path, rt: &Runtime, build: &str, provider:
         value: layout_s.clone(),
         why,
     })?;
-    let pad_multiple = match meta.custom(KEY_PAD) {
+    let size_multiple = match meta.custom(KEY_SIZE_MULTIPLE) {
         None => 32,
         Some(s) => match s.trim().parse::<usize>() {
             Ok(n) if (1..=256).contains(&n) => n,
             _ => {
                 return Err(OnnxError::MetadataInvalid {
                     path: path.clone(),
-                    key: KEY_PAD,
+                    key: KEY_SIZE_MULTIPLE,
                     value: s,
                     why: "must be a whole number in 1..=256".into(),
                 })
@@ -528,7 +531,7 @@ fn inspect(session: &Session, model: &Path, rt: &Runtime, build: &str, provider:
         path: model.to_path_buf(),
         normalisation,
         layout,
-        pad_multiple,
+        size_multiple,
         frame_channels,
         input_name: inputs[0].name().to_string(),
         output_name: out.name().to_string(),

@@ -127,7 +127,7 @@ def main(out):
         six_channel(),
         6,
         hw,
-        {**meta, "minnav.pad_multiple": "64"},
+        {**meta, "minnav.size_multiple": "64"},
     )
 
 
