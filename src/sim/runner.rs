@@ -36,40 +36,29 @@ impl Method {
         match self {
             Method::DepthBaseline => "depth-baseline".into(),
             Method::MinNav { flow, explore } => {
-                let f = match flow {
-                    FlowKind::Oracle => "oracle",
-                    FlowKind::Dis => "dis",
-                };
                 if *explore {
-                    format!("minnav-{f}")
+                    format!("minnav-{}", flow.name())
                 } else {
-                    format!("minnav-{f}-no-explore")
+                    format!("minnav-{}-no-explore", flow.name())
                 }
             }
         }
     }
 
+    /// Every method: the depth baseline, then MinNav with each flow estimator, with and
+    /// without exploration.
+    pub fn all() -> Vec<Method> {
+        let mut v = vec![Method::DepthBaseline];
+        for flow in FlowKind::ALL {
+            for explore in [true, false] {
+                v.push(Method::MinNav { flow, explore });
+            }
+        }
+        v
+    }
+
     pub fn parse(s: &str) -> Option<Self> {
-        let all = [
-            Method::DepthBaseline,
-            Method::MinNav {
-                flow: FlowKind::Oracle,
-                explore: true,
-            },
-            Method::MinNav {
-                flow: FlowKind::Oracle,
-                explore: false,
-            },
-            Method::MinNav {
-                flow: FlowKind::Dis,
-                explore: true,
-            },
-            Method::MinNav {
-                flow: FlowKind::Dis,
-                explore: false,
-            },
-        ];
-        all.into_iter().find(|m| m.name() == s)
+        Self::all().into_iter().find(|m| m.name() == s)
     }
 }
 
@@ -291,7 +280,7 @@ pub fn run_recorded(
                             omega_cam_rad_s: camera_angular_velocity(&prev.pose, &frame.pose, dtf),
                         };
                         if tracing::enabled!(tracing::Level::DEBUG) {
-                            debug_dynamic(&scene, prev, &flow, &intr, &ego, cfg.detector.min_static_depth_m);
+                            debug_dynamic(&scene, prev, &flow, &intr, &ego);
                         }
                         if let Some(rec) = rec {
                             rec.perception_input(FlowInput {
@@ -431,14 +420,14 @@ fn error_result(s: &Scenario, m: Method, message: String) -> RunResult {
 
 /// Debug log: how moving and static objects look to the detector (flow the static scene cannot
 /// explain, rad/s, and uncertainty), to tune its thresholds.
-fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, min_static_depth_m: f64) {
+fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion) {
     let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
     for (i, &o) in frame.object.iter().enumerate() {
         if o == u16::MAX {
             continue;
         }
         let j = usize::from(scene.objects[o as usize].category == Category::Dynamic);
-        let r = crate::perception::detector::independent_flow(flow, k, ego, min_static_depth_m, i);
+        let r = crate::perception::detector::independent_flow(flow, k, ego, i);
         let m = r[0].hypot(r[1]) / k.fx / flow.dt_s;
         let s = &mut stats[j];
         s.0 += 1;
