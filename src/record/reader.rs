@@ -119,6 +119,125 @@ impl Recording {
     }
 }
 
+/// Walks the length-prefixed fields of a record body.
+struct Fields<'a> {
+    b: &'a [u8],
+    pos: usize,
+}
+
+impl Fields<'_> {
+    fn fixed(&mut self, n: usize, what: &str) -> Result<(), String> {
+        if self.b.len() - self.pos < n {
+            return Err(format!("the record ends inside its {what}"));
+        }
+        self.pos += n;
+        Ok(())
+    }
+
+    /// A field of `width` length bytes (4 or 8) and then that many bytes; returns them.
+    fn prefixed(&mut self, width: usize, what: &str) -> Result<&[u8], String> {
+        let start = self.pos;
+        self.fixed(width, what)?;
+        let mut n = [0u8; 8];
+        n[..width].copy_from_slice(&self.b[start..start + width]);
+        let n = u64::from_le_bytes(n);
+        let left = (self.b.len() - self.pos) as u64;
+        if n > left {
+            return Err(format!("its {what} claims {n} bytes, but only {left} bytes of the record follow"));
+        }
+        let s = self.pos;
+        self.pos += n as usize;
+        Ok(&self.b[s..self.pos])
+    }
+
+    fn string(&mut self, what: &str) -> Result<(), String> {
+        self.prefixed(4, what).map(|_| ())
+    }
+
+    /// A map of strings to strings: its byte length, and every string inside it.
+    fn string_map(&mut self, what: &str) -> Result<(), String> {
+        let inner = self.prefixed(4, what)?;
+        let mut m = Fields { b: inner, pos: 0 };
+        while m.pos < inner.len() {
+            m.string(&format!("{what} key"))?;
+            m.string(&format!("{what} value"))?;
+        }
+        Ok(())
+    }
+}
+
+/// Checks every length a record claims for its strings, maps and byte fields against the
+/// record's own length, before `mcap::parse_record`, which reserves memory for what a length
+/// claims before reading it (a corrupt length would otherwise allocate gigabytes). Fields after
+/// those the MCAP specification defines are not looked at (records may grow).
+fn check_lengths(opcode: u8, body: &[u8]) -> Result<(), String> {
+    let mut f = Fields { b: body, pos: 0 };
+    match opcode {
+        op::HEADER => {
+            f.string("profile")?;
+            f.string("library")?;
+        }
+        op::SCHEMA => {
+            f.fixed(2, "id")?;
+            f.string("name")?;
+            f.string("encoding")?;
+            f.prefixed(4, "data")?;
+        }
+        op::CHANNEL => {
+            f.fixed(4, "ids")?;
+            f.string("topic")?;
+            f.string("message encoding")?;
+            f.string_map("metadata")?;
+        }
+        op::CHUNK => {
+            f.fixed(28, "times, size and CRC")?;
+            f.string("compression")?;
+            f.prefixed(8, "records")?;
+        }
+        op::MESSAGE_INDEX => {
+            f.fixed(2, "channel id")?;
+            f.prefixed(4, "records")?;
+        }
+        op::CHUNK_INDEX => {
+            f.fixed(32, "times and offsets")?;
+            f.prefixed(4, "message index offsets")?;
+            f.fixed(8, "message index length")?;
+            f.string("compression")?;
+        }
+        op::ATTACHMENT => {
+            f.fixed(16, "times")?;
+            f.string("name")?;
+            f.string("media type")?;
+            f.prefixed(8, "data")?;
+        }
+        op::ATTACHMENT_INDEX => {
+            f.fixed(40, "offsets, times and size")?;
+            f.string("name")?;
+            f.string("media type")?;
+        }
+        op::STATISTICS => {
+            f.fixed(42, "counts and times")?;
+            f.prefixed(4, "channel message counts")?;
+        }
+        op::METADATA => {
+            f.string("name")?;
+            f.string_map("metadata")?;
+        }
+        op::METADATA_INDEX => {
+            f.fixed(16, "offset and length")?;
+            f.string("name")?;
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// [`check_lengths`], then `mcap::parse_record`.
+fn parse_record(opcode: u8, body: &[u8]) -> Result<Record<'_>, String> {
+    check_lengths(opcode, body)?;
+    mcap::parse_record(opcode, body).map_err(|e| e.to_string())
+}
+
 fn op_name(opcode: u8) -> String {
     match opcode {
         op::HEADER => "header".into(),
@@ -269,8 +388,8 @@ impl<F: FnMut(MessageView) -> ControlFlow<()>> Walker<'_, F> {
                 }
                 Ok(LinearReadEvent::Record { data, opcode }) => {
                     let what = format!("chunk, record {i} inside it: ");
-                    let rec = mcap::parse_record(opcode, data)
-                        .map_err(|e| self.corrupt(offset, format!("{what}{} record: {e}", op_name(opcode))))?;
+                    let rec =
+                        parse_record(opcode, data).map_err(|e| self.corrupt(offset, format!("{what}{} record: {e}", op_name(opcode))))?;
                     if self.record(rec, offset, &what)?.is_break() {
                         return Ok(ControlFlow::Break(()));
                     }
@@ -358,7 +477,7 @@ pub fn scan(path: &str, b: &[u8], on_message: impl FnMut(MessageView) -> Control
                 Err(e)
             }
         };
-        let rec = match mcap::parse_record(opcode, body) {
+        let rec = match parse_record(opcode, body) {
             Ok(r) => r,
             Err(e) => {
                 let e = w.corrupt(pos, format!("{} record: {e}", op_name(opcode)));
@@ -648,6 +767,39 @@ pub(crate) mod tests {
         }
         let msg = count(&bad).err().unwrap().to_string();
         assert!(msg.contains(&format!("byte offset {at}")), "{msg}");
+    }
+
+    #[test]
+    fn a_length_claimed_beyond_its_record_is_an_error_not_an_allocation() {
+        // What the fuzzer found: a metadata record whose string claims 3 GB, which the MCAP
+        // parser would reserve before reading.
+        let found = include_bytes!("../../fuzz/regressions/oom-metadata-string-length.mcap");
+        match scan("oom.mcap", found, |_| ControlFlow::Continue(())) {
+            Err(ReadError::Corrupt { what, .. }) => assert!(what.contains("claims"), "{what}"),
+            other => panic!("expected a corrupt length, got {:?}", other.map(|s| s.messages)),
+        }
+        // The same by hand: a header, then a metadata record whose name claims 4 GB.
+        let mut b = MAGIC.to_vec();
+        let header = [0u32.to_le_bytes(), 0u32.to_le_bytes()].concat();
+        b.push(op::HEADER);
+        b.extend_from_slice(&(header.len() as u64).to_le_bytes());
+        b.extend_from_slice(&header);
+        let at = b.len() as u64;
+        let body = [0xFFFF_FFF0u32.to_le_bytes(), 0u32.to_le_bytes()].concat();
+        b.push(op::METADATA);
+        b.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        b.extend_from_slice(&body);
+        b.extend_from_slice(&[0u8; 3]); // not a zero tail's worth of record: still corrupt
+        b.push(op::DATA_END);
+        b.extend_from_slice(&4u64.to_le_bytes());
+        b.extend_from_slice(&[1, 2, 3, 4]);
+        match scan("claims.mcap", &b, |_| ControlFlow::Continue(())) {
+            Err(ReadError::Corrupt { offset, what, .. }) => {
+                assert_eq!(offset, at);
+                assert!(what.contains("name claims 4294967280 bytes, but only 4 bytes"), "{what}");
+            }
+            other => panic!("expected a corrupt length, got {:?}", other.map(|s| s.messages)),
+        }
     }
 
     #[test]
