@@ -100,9 +100,7 @@ impl FlowEstimator for DisFlow {
 
     fn estimate(&mut self, pair: &FramePair) -> Result<FlowField, FlowError> {
         let (a, b) = (pair.prev, pair.next);
-        if a.width != b.width || a.height != b.height || a.data.len() != a.width * a.height || b.data.len() != b.width * b.height {
-            return Err(FlowError::SizeMismatch(a.width, a.height, b.width, b.height));
-        }
+        pair.check_sizes()?;
         let fwd = self.calc(a, b)?;
         let bwd = self.calc(b, a)?;
         let out = forward_backward(&fwd, &bwd, a.width, a.height, self.fb_gain, pair);

@@ -41,9 +41,7 @@ impl FlowEstimator for FarnebackFlow {
 
     fn estimate(&mut self, pair: &FramePair) -> Result<FlowField, FlowError> {
         let (a, b) = (pair.prev, pair.next);
-        if a.width != b.width || a.height != b.height || a.data.len() != a.width * a.height || b.data.len() != b.width * b.height {
-            return Err(FlowError::SizeMismatch(a.width, a.height, b.width, b.height));
-        }
+        pair.check_sizes()?;
         let fwd = Self::calc(a, b)?;
         let bwd = Self::calc(b, a)?;
         let out = forward_backward(&fwd, &bwd, a.width, a.height, self.fb_gain, pair);

@@ -77,6 +77,17 @@ pub struct FramePair<'a> {
     pub truth: Option<&'a TrueFlow>,
 }
 
+impl FramePair<'_> {
+    /// Both images the same size, each with as many pixels as its size says.
+    pub fn check_sizes(&self) -> Result<(), FlowError> {
+        let (a, b) = (&self.prev, &self.next);
+        if a.width != b.width || a.height != b.height || a.data.len() != a.width * a.height || b.data.len() != b.width * b.height {
+            return Err(FlowError::SizeMismatch(a.width, a.height, b.width, b.height));
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum FlowError {
     #[error("flow output has the wrong shape: {0}")]

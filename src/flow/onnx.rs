@@ -551,9 +551,7 @@ impl FlowEstimator for OnnxFlow {
 
     fn estimate(&mut self, pair: &FramePair) -> Result<FlowField, FlowError> {
         let (a, b) = (pair.prev, pair.next);
-        if a.width != b.width || a.height != b.height || a.data.len() != a.width * a.height || b.data.len() != b.width * b.height {
-            return Err(FlowError::SizeMismatch(a.width, a.height, b.width, b.height));
-        }
+        pair.check_sizes()?;
         let [u, v, sigma_u, sigma_v] = self.infer(a.data, b.data, a.width, a.height)?;
         let f = FlowField {
             width: a.width,
