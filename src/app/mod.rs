@@ -79,31 +79,39 @@ pub fn downsample_flow(f: &FlowField, k: usize) -> FlowField {
         return f.clone();
     }
     let (w, h) = (f.width / k, f.height / k);
-    let n = w * h;
-    let (mut u, mut v, mut su, mut sv) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
-    // One pass over the source rows, in memory order.
-    for rr in 0..h * k {
-        let src = rr * f.width;
-        let dst = (rr / k) * w;
-        for c in 0..w {
-            let j = dst + c;
-            let s0 = src + c * k;
-            for i in s0..s0 + k {
-                u[j] += f.u[i];
-                v[j] += f.v[i];
-                su[j] = su[j].max(f.sigma_u[i]);
-                sv[j] = sv[j].max(f.sigma_v[i]);
-            }
-        }
-    }
     let mean = 1.0 / (k * k * k) as f32;
     let kf = k as f32;
-    for j in 0..n {
-        u[j] *= mean;
-        v[j] *= mean;
-        su[j] /= kf;
-        sv[j] /= kf;
-    }
+    // Per output row: the k source rows combined element-wise first (contiguous, so it
+    // vectorises), then each run of k columns reduced.
+    let reduce = |src: &[f32], sum: bool| -> Vec<f32> {
+        let mut out = Vec::with_capacity(w * h);
+        let mut acc = vec![0f32; w * k];
+        for r in 0..h {
+            acc.copy_from_slice(&src[r * k * f.width..r * k * f.width + w * k]);
+            for rr in r * k + 1..(r + 1) * k {
+                let row = &src[rr * f.width..rr * f.width + w * k];
+                if sum {
+                    acc.iter_mut().zip(row).for_each(|(a, &x)| *a += x);
+                } else {
+                    acc.iter_mut().zip(row).for_each(|(a, &x)| *a = a.max(x));
+                }
+            }
+            out.extend(acc.chunks_exact(k).map(|c| {
+                if sum {
+                    c.iter().sum::<f32>() * mean
+                } else {
+                    c.iter().copied().fold(f32::NEG_INFINITY, f32::max) / kf
+                }
+            }));
+        }
+        out
+    };
+    let (u, v, su, sv) = (
+        reduce(&f.u, true),
+        reduce(&f.v, true),
+        reduce(&f.sigma_u, false),
+        reduce(&f.sigma_v, false),
+    );
     FlowField {
         width: w,
         height: h,

@@ -8,7 +8,7 @@
 //! translational flow at x is parallel to (x Vz - Vx, y Vz - Vy), of either length). A near
 //! static obstacle then does not look like a moving one, however fast the vehicle flies.
 
-use super::EgoMotion;
+use super::{Derotator, EgoMotion};
 use crate::config::DetectorConfig;
 use crate::flow::FlowField;
 use crate::geometry::Intrinsics;
@@ -40,36 +40,40 @@ pub struct Candidate {
 /// The flow at pixel `i` that the static scene cannot explain, pixels: gyro rotation removed,
 /// then the component along the static epipolar direction.
 pub fn independent_flow(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, i: usize) -> [f64; 2] {
+    independent_at(flow, k, &ego.velocity_cam_m_s, &ego.derotator(k, flow.dt_s), i)
+}
+
+/// [`independent_flow`] with the interval's rotation computed once ([`EgoMotion::derotator`]).
+#[inline]
+fn independent_at(flow: &FlowField, k: &Intrinsics, vc: &nalgebra::Vector3<f64>, rot: &Derotator, i: usize) -> [f64; 2] {
     let w = flow.width;
-    let n = k.normalise((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-    let [u, v] = ego.derotate(
-        k,
-        (i % w) as f64 + 0.5,
-        (i / w) as f64 + 0.5,
-        flow.u[i] as f64,
-        flow.v[i] as f64,
-        flow.dt_s,
-    );
-    let vc = &ego.velocity_cam_m_s;
-    let (ex, ey) = (n.x * vc.z - vc.x, n.y * vc.z - vc.y);
-    let el = ex.hypot(ey);
-    if el < 1e-3 {
+    let (c, r) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+    let [u, v] = rot.apply(c, r, flow.u[i] as f64, flow.v[i] as f64);
+    let (nx, ny) = ((c - k.cx) / k.fx, (r - k.cy) / k.fy);
+    let (ex, ey) = (nx * vc.z - vc.x, ny * vc.z - vc.y);
+    let el2 = ex * ex + ey * ey;
+    if el2 < 1e-6 {
         return [u, v];
     }
-    let along = (u * ex + v * ey) / el;
-    [u - along * ex / el, v - along * ey / el]
+    let along = (u * ex + v * ey) / el2;
+    [u - along * ex, v - along * ey]
 }
 
 pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Option<Candidate> {
     let (w, h) = (flow.width, flow.height);
     let thresh_px = cfg.min_flow_rad_s * k.fx * flow.dt_s;
     let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
-    let indep: Vec<[f64; 2]> = (0..w * h).map(|i| independent_flow(flow, k, ego, i)).collect();
+    let rot = ego.derotator(k, flow.dt_s);
+    let indep: Vec<[f64; 2]> = (0..w * h)
+        .map(|i| independent_at(flow, k, &ego.velocity_cam_m_s, &rot, i))
+        .collect();
+    let thresh2 = thresh_px * thresh_px;
     let hot: Vec<bool> = (0..w * h)
         .map(|i| {
             let (c, r) = (i % w, i / w);
             let inside = c >= border && r >= border && c + border < w && r + border < h;
-            inside && indep[i][0].hypot(indep[i][1]) > thresh_px && flow.sigma(i) > cfg.min_sigma_px as f32
+            let [a, b] = indep[i];
+            inside && a * a + b * b > thresh2 && flow.sigma(i) > cfg.min_sigma_px as f32
         })
         .collect();
     // Connected components (8-neighbour flood fill) on the hot mask.

@@ -54,15 +54,16 @@ pub fn threshold_px(k: &Intrinsics, lateral_speed_m_s: f64, dt_s: f64, cfg: &Fre
 /// Flow magnitude per pixel with the gyro's rotational flow removed (when `derotate`).
 pub fn derotated_magnitude(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, derotate: bool) -> Vec<f64> {
     let w = flow.width;
+    let rot = ego.derotator(k, flow.dt_s);
     (0..flow.width * flow.height)
         .map(|i| {
             let (u, v) = (flow.u[i] as f64, flow.v[i] as f64);
-            if derotate {
-                let [u, v] = ego.derotate(k, (i % w) as f64 + 0.5, (i / w) as f64 + 0.5, u, v, flow.dt_s);
-                u.hypot(v)
+            let [u, v] = if derotate {
+                rot.apply((i % w) as f64 + 0.5, (i / w) as f64 + 0.5, u, v)
             } else {
-                u.hypot(v)
-            }
+                [u, v]
+            };
+            (u * u + v * v).sqrt()
         })
         .collect()
 }
@@ -99,28 +100,46 @@ pub fn free_mask(flow: &FlowField, mag: &[f64], thresh_px: f64, cfg: &FreeSpaceC
     (mask, thresh)
 }
 
-/// Square dilation of a boolean image by `r` pixels (separable running window).
-fn dilate(m: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
-    let pass = |src: &[bool], len: usize, count: usize, at: &dyn Fn(usize, usize) -> usize| {
-        let mut out = vec![false; src.len()];
-        for line in 0..count {
-            let mut last: Option<usize> = None; // last true position on this line
-            let mut next = (0..len).find(|&p| src[at(line, p)]);
-            for p in 0..len {
-                if src[at(line, p)] {
-                    last = Some(p);
-                }
-                if next.is_some_and(|n| n < p) {
-                    next = (p..len).find(|&q| src[at(line, q)]);
-                }
-                let hit = last.is_some_and(|l| p - l <= r) || next.is_some_and(|n| n - p <= r);
-                out[at(line, p)] = hit;
-            }
+/// Square dilation of a boolean image by `r` pixels: true where a true pixel lies within `r`
+/// pixels in both x and y (separable: rows, then columns).
+pub(crate) fn dilate(m: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
+    // Along one line: true where a true element lies within r, from the distance to the last
+    // true element seen going forward, then going back.
+    let line = |src: &[bool], out: &mut [bool]| {
+        let mut since = usize::MAX;
+        for (o, &s) in out.iter_mut().zip(src) {
+            since = if s { 0 } else { since.saturating_add(1) };
+            *o = since <= r;
         }
-        out
+        since = usize::MAX;
+        for (o, &s) in out.iter_mut().zip(src).rev() {
+            since = if s { 0 } else { since.saturating_add(1) };
+            *o |= since <= r;
+        }
     };
-    let rows = pass(m, w, h, &|line, p| line * w + p);
-    pass(&rows, h, w, &|line, p| p * w + line)
+    let mut rows = vec![false; m.len()];
+    for (src, out) in m.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
+        line(src, out);
+    }
+    // Columns, a whole row at a time: rows since the last true pixel of each column.
+    let mut out = vec![false; m.len()];
+    let mut since = vec![usize::MAX; w];
+    for rr in 0..h {
+        let (src, dst) = (&rows[rr * w..(rr + 1) * w], &mut out[rr * w..(rr + 1) * w]);
+        for ((s, &t), o) in since.iter_mut().zip(src).zip(dst) {
+            *s = if t { 0 } else { s.saturating_add(1) };
+            *o = *s <= r;
+        }
+    }
+    since.fill(usize::MAX);
+    for rr in (0..h).rev() {
+        let (src, dst) = (&rows[rr * w..(rr + 1) * w], &mut out[rr * w..(rr + 1) * w]);
+        for ((s, &t), o) in since.iter_mut().zip(src).zip(dst) {
+            *s = if t { 0 } else { s.saturating_add(1) };
+            *o |= *s <= r;
+        }
+    }
+    out
 }
 
 /// Image sectors, by direction from the image centre: sector `i` covers directions (x right,
@@ -143,15 +162,37 @@ pub fn blocked_sectors(mask: &[u8], w: usize, h: usize) -> [f64; SECTORS] {
     for r in 0..h {
         for c in 0..w {
             let (dx, dy) = (c as f64 + 0.5 - cx, r as f64 + 0.5 - cy);
-            if dx.hypot(dy) < r0 {
+            if dx * dx + dy * dy < r0 * r0 {
                 continue;
             }
-            let s = sector_of(dx, dy);
+            let s = sector_fast(dx, dy);
             n[s] += 1;
             blocked[s] += usize::from(mask[r * w + c] == 0);
         }
     }
     std::array::from_fn(|i| blocked[i] as f64 / n[i].max(1) as f64)
+}
+
+/// [`sector_of`] without the arctangent, by comparisons; on or within rounding of a sector
+/// boundary it defers to [`sector_of`], so the two always agree.
+fn sector_fast(dx: f64, dy: f64) -> usize {
+    let (ax, ay) = (dx.abs(), dy.abs());
+    let tol = 1e-9 * (ax + ay);
+    if ax <= tol || ay <= tol || (ax - ay).abs() <= tol {
+        return sector_of(dx, dy);
+    }
+    // Sectors 0..3 have y < 0 (directions -180..0 deg), 4..7 have y > 0.
+    let steep = dy.abs() > dx.abs();
+    match (dy > 0.0, dx > 0.0, steep) {
+        (false, false, false) => 0,
+        (false, false, true) => 1,
+        (false, true, true) => 2,
+        (false, true, false) => 3,
+        (true, true, false) => 4,
+        (true, true, true) => 5,
+        (true, false, true) => 6,
+        (true, false, false) => 7,
+    }
 }
 
 /// Find the largest free region. `lateral_speed_m_s` is the camera's speed in its own x-y
@@ -227,24 +268,12 @@ fn region(
     }
     // Depth of what frames the region, from the flow just outside it and the known lateral
     // speed (the scale the exploratory move buys): the median over a 2-pixel ring.
-    let mut ring = Vec::new();
-    for r in 0..h {
-        for c in 0..w {
-            let i = (r * w + c) as usize;
-            if lab[i] == label || mask[i] != 0 {
-                continue;
-            }
-            let near = (-2i32..=2).any(|dr| {
-                (-2i32..=2).any(|dc| {
-                    let (rr, cc) = (r + dr, c + dc);
-                    rr >= 0 && cc >= 0 && rr < h && cc < w && lab[(rr * w + cc) as usize] == label
-                })
-            });
-            if near && mag[i] > 0.0 {
-                ring.push(mag[i] as f32);
-            }
-        }
-    }
+    let in_region: Vec<bool> = lab.iter().map(|&l| l == label).collect();
+    let near_region = dilate(&in_region, w as usize, h as usize, 2);
+    let ring: Vec<f32> = (0..(w * h) as usize)
+        .filter(|&i| !in_region[i] && mask[i] == 0 && near_region[i] && mag[i] > 0.0)
+        .map(|i| mag[i] as f32)
+        .collect();
     let lateral = ego.lateral_speed_m_s();
     let boundary_depth_m =
         (!ring.is_empty() && lateral >= cfg.min_lateral_speed_m_s).then(|| k.fx * lateral * flow.dt_s / super::median(ring) as f64);
@@ -302,6 +331,42 @@ mod tests {
     use super::*;
     use crate::config::Config;
     use nalgebra::Vector3;
+
+    #[test]
+    fn fast_sectors_agree_with_the_arctangent_everywhere() {
+        // The perception grid, a larger one with diagonal ties, and off-grid directions.
+        for (w, h) in [(160usize, 120usize), (64, 64)] {
+            for r in 0..h {
+                for c in 0..w {
+                    let (dx, dy) = (c as f64 + 0.5 - w as f64 / 2.0, r as f64 + 0.5 - h as f64 / 2.0);
+                    assert_eq!(sector_fast(dx, dy), sector_of(dx, dy), "({dx}, {dy})");
+                }
+            }
+        }
+        for i in 0..3600 {
+            let a = (i as f64 * 0.1).to_radians();
+            let (dx, dy) = (a.cos() * 7.3, a.sin() * 7.3);
+            assert_eq!(sector_fast(dx, dy), sector_of(dx, dy), "{} deg", i as f64 * 0.1);
+        }
+        assert_eq!(sector_fast(0.0, 0.0), sector_of(0.0, 0.0));
+    }
+
+    #[test]
+    fn dilation_marks_exactly_the_pixels_within_r_of_a_true_one() {
+        let (w, h) = (23, 17);
+        // A deterministic scatter of true pixels, some at the borders.
+        let m: Vec<bool> = (0..w * h).map(|i| (i * 7919 + 13) % 37 == 0 || i == 0 || i == w * h - 1).collect();
+        for r in [0usize, 1, 2, 5] {
+            let got = dilate(&m, w, h, r);
+            for y in 0..h {
+                for x in 0..w {
+                    let want = (0..h).any(|yy| (0..w).any(|xx| m[yy * w + xx] && xx.abs_diff(x) <= r && yy.abs_diff(y) <= r));
+                    assert_eq!(got[y * w + x], want, "r {r} at ({x}, {y})");
+                }
+            }
+        }
+        assert!(dilate(&vec![false; w * h], w, h, 3).iter().all(|&b| !b));
+    }
 
     /// Synthetic flow: everything near (large flow) except a free disc at (cx, cy) and a smaller
     /// one elsewhere; one region of unreliable low flow that must not count.
