@@ -52,6 +52,8 @@ pub enum Action {
 pub struct Guard {
     cfg: FlyConfig,
     started: f64,
+    /// When the link last came into control; None while it is not.
+    control_since: Option<f64>,
     last_frame: Option<f64>,
     last_valid: Option<f64>,
     hover_since: Option<f64>,
@@ -64,6 +66,7 @@ impl Guard {
         Self {
             cfg,
             started: now,
+            control_since: None,
             last_frame: None,
             last_valid: None,
             hover_since: None,
@@ -89,12 +92,17 @@ impl Guard {
         self.shutdown_at.get_or_insert(now);
     }
 
+    /// Perception counts as dead after `percept_timeout_s` without a valid percept, timed from
+    /// the later of that percept and the moment control began: what happened before we were in
+    /// control (waiting on the ground, a camera that starts with the flight) is not held
+    /// against the flight.
     fn degraded(&self, now: f64) -> Option<Reason> {
-        let since_valid = now - self.last_valid.unwrap_or(self.started);
+        let from = self.control_since.unwrap_or(self.started);
+        let since_valid = now - self.last_valid.unwrap_or(self.started).max(from);
         if since_valid <= self.cfg.percept_timeout_s {
             return None;
         }
-        let frame_age = now - self.last_frame.unwrap_or(self.started);
+        let frame_age = now - self.last_frame.unwrap_or(self.started).max(from);
         Some(if frame_age > self.cfg.percept_timeout_s {
             Reason::CameraStall { age_s: frame_age }
         } else {
@@ -105,6 +113,13 @@ impl Guard {
     /// The action for this control step. `decision`: the core's (already checked and fenced)
     /// setpoint; `in_control`: the link says we command the vehicle.
     pub fn step(&mut self, now: f64, in_control: bool, goal_reached: bool, decision: Setpoint) -> Action {
+        if !in_control {
+            // The hover-then-LAND clock runs only while we command the vehicle.
+            self.control_since = None;
+            self.hover_since = None;
+        } else if self.control_since.is_none() {
+            self.control_since = Some(now);
+        }
         if let Some(t) = self.shutdown_at {
             if matches!(self.latched, Some(Action::Land(_))) {
                 return Action::Release(Reason::Shutdown);
@@ -134,26 +149,21 @@ impl Guard {
                 Action::Silent
             };
         }
+        if !in_control {
+            return Action::Silent;
+        }
         match self.degraded(now) {
             Some(r) => {
                 let since = *self.hover_since.get_or_insert(now);
-                if now - since >= self.cfg.land_after_s && in_control {
+                if now - since >= self.cfg.land_after_s {
                     self.latched = Some(Action::Land(r.clone()));
                     return Action::Land(r);
                 }
-                if in_control {
-                    Action::Hover(r)
-                } else {
-                    Action::Silent
-                }
+                Action::Hover(r)
             }
             None => {
                 self.hover_since = None;
-                if in_control {
-                    Action::Send(decision)
-                } else {
-                    Action::Silent
-                }
+                Action::Send(decision)
             }
         }
     }
@@ -238,6 +248,36 @@ mod tests {
             land.is_some() && matches!(last, Action::Land(Reason::InvalidFlow { .. })),
             "{last:?}"
         );
+    }
+
+    #[test]
+    fn time_before_control_is_not_held_against_the_flight() {
+        // Waiting on the ground for 40 s with no camera frames (the SITL camera draws the
+        // scene only once the corridor is laid out at control start), then control begins.
+        let (mut g, c) = guard();
+        let mut t = 0.0;
+        while t < 40.0 {
+            assert_eq!(g.step(t, false, false, fwd(t)), Action::Silent);
+            t += 0.05;
+        }
+        // The first step in control passes the decision, not a LAND for a 40 s "stall".
+        assert_eq!(g.step(t, true, false, fwd(t)), Action::Send(fwd(t)));
+        // Frames then arrive and keep perception alive.
+        let (last, hover, land) = run(&mut g, t + 0.05, t + 5.0, true, true);
+        assert_eq!((hover, land), (None, None));
+        assert!(matches!(last, Action::Send(_)));
+        // A camera that never starts still hovers after the timeout and lands after that.
+        let (mut g, _) = guard();
+        for i in 0..800 {
+            g.step(i as f64 * 0.05, false, false, fwd(0.0));
+        }
+        let (_, hover, land) = run(&mut g, 40.0, 40.0 + c.percept_timeout_s + c.land_after_s + 1.0, false, false);
+        let (hover, land) = (hover.expect("hovers"), land.expect("lands"));
+        assert!(
+            hover - 40.0 > c.percept_timeout_s - 0.06 && hover - 40.0 <= c.percept_timeout_s + 0.06,
+            "hover at {hover}"
+        );
+        assert!((land - hover - c.land_after_s).abs() <= 0.06, "land at {land}");
     }
 
     #[test]
