@@ -5,9 +5,12 @@
 #
 #   ARDUCOPTER_SITL=/path/to/ardupilot/build/sitl/bin/arducopter scripts/sitl-bench.sh [SCENARIO.toml | SEED]
 #
-# Optional: ARDUCOPTER_DEFAULTS (parameter file; default: Tools/autotest/default_params/copter.parm
-# of the tree the binary was built in), SITL_SPEEDUP (default 1), SITL_INSTANCE (default 0,
-# MAVLink on TCP 5760 + 10 * instance). This script never builds ArduPilot.
+# Optional: ARDUCOPTER_DEFAULTS (parameter files, comma-separated, later ones win; default:
+# Tools/autotest/default_params/copter.parm of the tree the binary was built in, then
+# config/arducopter-dodge.parm, the Guided limits MinNav's vehicle model assumes), SITL_SPEEDUP
+# (default 1), SITL_INSTANCE (default 0, MAVLink on TCP 5760 + 10 * instance), MINNAV_CONFIG
+# (a minnav config file; default: the built-in config/default.toml). This script never builds
+# ArduPilot.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -z "${ARDUCOPTER_SITL:-}" ]; then
@@ -19,11 +22,14 @@ if [ ! -x "$ARDUCOPTER_SITL" ]; then
     exit 2
 fi
 arg="${1:-0}"
-defaults="${ARDUCOPTER_DEFAULTS:-$(cd "$(dirname "$ARDUCOPTER_SITL")/../../.." 2>/dev/null && pwd)/Tools/autotest/default_params/copter.parm}"
-if [ ! -f "$defaults" ]; then
-    echo "error: no SITL parameter file at $defaults; set ARDUCOPTER_DEFAULTS to ArduPilot's Tools/autotest/default_params/copter.parm" >&2
-    exit 2
-fi
+defaults="${ARDUCOPTER_DEFAULTS:-$(cd "$(dirname "$ARDUCOPTER_SITL")/../../.." 2>/dev/null && pwd)/Tools/autotest/default_params/copter.parm,$PWD/config/arducopter-dodge.parm}"
+IFS=, read -r -a files <<< "$defaults"
+for f in "${files[@]}"; do
+    if [ ! -f "$f" ]; then
+        echo "error: no SITL parameter file at $f; set ARDUCOPTER_DEFAULTS to ArduPilot's Tools/autotest/default_params/copter.parm (then, comma-separated, config/arducopter-dodge.parm)" >&2
+        exit 2
+    fi
+done
 instance="${SITL_INSTANCE:-0}"
 port=$((5760 + 10 * instance))
 speedup="${SITL_SPEEDUP:-1}"
@@ -47,7 +53,11 @@ else
     scen=(--seed "$arg")
 fi
 set +e
-./target/release/minnav sitl "${scen[@]}" --arm-and-takeoff --connection "tcpout:127.0.0.1:$port" --wait-s 180
+cfg=()
+if [ -n "${MINNAV_CONFIG:-}" ]; then
+    cfg=(--config "$MINNAV_CONFIG")
+fi
+./target/release/minnav "${cfg[@]}" sitl "${scen[@]}" --arm-and-takeoff --connection "tcpout:127.0.0.1:$port" --wait-s 180
 rc=$?
 set -e
 exit $rc
