@@ -1,0 +1,71 @@
+"""The paper's uncertainty-aware multi-scale loss (Eq. 1) and the end-point error.
+
+Per level l, per flow component c in {x, y}, averaged over the pixels with known flow:
+
+    |P_l,c - R_l(Q)_c| / sigma_l,c + softplus(U_l,c),   sigma = softplus(U) + 1e-3
+
+summed over the five levels. The paper writes softplus(U + eps) in the denominator; softplus(U)
++ eps is the same up to eps and cannot reach zero. For a fixed error e the term is minimised at
+sigma = sqrt(|e|), so sigma^2 estimates the expected absolute error in pixels of that level.
+
+R_l(Q), the ground truth at level l, is the mean of the known flow vectors in each f x f block
+(f = 16, 8, 4, 2, 1) divided by f; a block counts as known when at least half its pixels are.
+Unknown flow (Middlebury convention: a component over 1e9 in magnitude, or not finite) is masked.
+"""
+
+import torch
+import torch.nn.functional as F
+
+from model import SIGMA_EPS
+
+UNKNOWN_FLOW = 1e9
+
+
+def valid_mask(flow):
+    """flow: N x 2 x H x W -> N x 1 x H x W float mask of pixels with known flow."""
+    ok = torch.isfinite(flow).all(dim=1, keepdim=True) & (flow.abs() < UNKNOWN_FLOW).all(dim=1, keepdim=True)
+    return ok.float()
+
+
+def downsample_gt(flow, mask, factor):
+    """Flow (in full-resolution pixels) and mask at 1/factor resolution, flow in that level's pixels."""
+    if factor == 1:
+        return flow, mask
+    clean = torch.where(mask > 0, flow, torch.zeros_like(flow))
+    num = F.avg_pool2d(clean * mask, factor)
+    den = F.avg_pool2d(mask, factor)
+    q = num / den.clamp(min=1e-6) / factor
+    return q, (den >= 0.5).float()
+
+
+def level_loss(pred, q, m):
+    err = (pred[:, :2] - q).abs()
+    u = pred[:, 2:]
+    sigma = F.softplus(u) + SIGMA_EPS
+    term = err / sigma + F.softplus(u)
+    term = torch.where(m > 0, term, torch.zeros_like(term))
+    return term.sum() / (2.0 * m.sum()).clamp(min=1.0)
+
+
+def multiscale_loss(preds, flow):
+    """preds: list of N x 4 x h x w, coarsest first; flow: N x 2 x H x W ground truth.
+    Returns (total loss, list of per-level losses as floats)."""
+    mask = valid_mask(flow)
+    full_h = flow.shape[-2]
+    total = 0.0
+    per_level = []
+    for p in preds:
+        factor = full_h // p.shape[-2]
+        q, m = downsample_gt(flow, mask, factor)
+        ll = level_loss(p, q, m)
+        total = total + ll
+        per_level.append(float(ll.detach()))
+    return total, per_level
+
+
+def epe_sums(pred_flow, flow):
+    """Sum of end-point errors over known pixels and the number of known pixels."""
+    mask = valid_mask(flow)[:, 0] > 0
+    clean = torch.where(mask.unsqueeze(1), flow, torch.zeros_like(flow))
+    e = torch.linalg.vector_norm(pred_flow - clean, dim=1)
+    return float(e[mask].sum()), int(mask.sum())

@@ -1,0 +1,279 @@
+"""Smoke test of the training side; runs where torch is installed (scripts/train/setup.sh).
+
+    .venv-train/bin/python scripts/train/test_smoke.py
+
+Skips with a message (exit 0) where torch, onnx or onnxruntime is missing. Checks: both variants
+build within the parameter limits and give five levels of the right shapes; the loss masks
+unknown flow and is minimal where sigma^2 equals the error; a few Adam steps on one repeated batch
+lower the loss; flips keep flow consistent with the frames; a .flo round-trips; train.py runs,
+checkpoints and resumes to the same weights as an uninterrupted run on a tiny generated data set;
+the export is opset 17 / IR 8 with the metadata and matches PyTorch in ONNX Runtime at two sizes.
+"""
+
+import json
+import os
+import shutil
+import sys
+import tempfile
+import unittest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+
+try:
+    import numpy as np
+    import onnx  # noqa: F401
+    import onnxruntime  # noqa: F401
+    import torch
+    from PIL import Image
+except ImportError as e:  # pragma: no cover
+    print(f"skipped: {e.name} is not installed; run scripts/train/setup.sh and use .venv-train/bin/python")
+    sys.exit(0)
+
+import data  # noqa: E402
+import export  # noqa: E402
+import loss  # noqa: E402
+import model  # noqa: E402
+import train  # noqa: E402
+
+torch.set_num_threads(1)
+
+
+def shifted_pair(rng, w, h, dx, dy):
+    """A textured frame and the same frame shifted by (dx, dy) whole pixels: frame1 -> frame2 flow
+    is (dx, dy) where the source pixel is inside frame1, unknown (1e10) where it came from outside."""
+    pad = max(abs(dx), abs(dy)) + 1
+    base = rng.integers(0, 256, size=(h + 2 * pad, w + 2 * pad), dtype=np.uint8)
+    f1 = base[pad : pad + h, pad : pad + w]
+    f2 = base[pad - dy : pad - dy + h, pad - dx : pad - dx + w]
+    flow = np.zeros((h, w, 2), np.float32)
+    flow[..., 0], flow[..., 1] = dx, dy
+    flow[:2, :2] = 1e10  # a patch of unknown flow
+    return f1, f2, flow
+
+
+def write_dataset(root, n_train=6, n_val=2, w=64, h=48, seed=0):
+    rng = np.random.default_rng(seed)
+    pairs = []
+    for i in range(n_train + n_val):
+        pid = f"{i:05d}"
+        os.makedirs(os.path.join(root, pid))
+        f1, f2, flow = shifted_pair(rng, w, h, int(rng.integers(-3, 4)), int(rng.integers(-3, 4)))
+        Image.fromarray(f1).save(os.path.join(root, pid, "frame1.png"))
+        Image.fromarray(f2).save(os.path.join(root, pid, "frame2.png"))
+        data.write_flo(os.path.join(root, pid, "flow.flo"), flow)
+        pairs.append({"id": pid, "generator": "shift", "split": "train" if i < n_train else "val"})
+    with open(os.path.join(root, "manifest.json"), "w") as f:
+        json.dump({"pairs": pairs}, f)
+
+
+class Network(unittest.TestCase):
+    def test_variants_within_limits(self):
+        full = model.count_params(model.build("full"))
+        half = model.count_params(model.build("half"))
+        self.assertLessEqual(full, 2_800_000)
+        self.assertGreater(full, 2_500_000)
+        self.assertLess(half, 800_000)
+        self.assertGreater(half, 600_000)
+
+    def test_five_levels_coarse_to_fine(self):
+        net = model.build("half").eval()
+        with torch.no_grad():
+            out = net(torch.rand(2, 6, 96, 128))
+        self.assertEqual(len(out), model.LEVELS)
+        for i, p in enumerate(out):
+            f = 2 ** (model.LEVELS - 1 - i)
+            self.assertEqual(tuple(p.shape), (2, 4, 96 // f, 128 // f))
+
+    def test_levels_are_increments(self):
+        # Zeroing the finest head makes the finest output exactly R(previous level).
+        net = model.build("half").eval()
+        with torch.no_grad():
+            torch.nn.init.zeros_(net.head[-1].weight)
+            torch.nn.init.zeros_(net.head[-1].bias)
+            out = net(torch.rand(1, 6, 64, 64))
+            expect = model.upsample_estimate(out[-2])
+        self.assertTrue(torch.allclose(out[-1], expect, atol=1e-6))
+        # and R doubles the flow channels, keeps the uncertainty channels
+        p = torch.ones(1, 4, 4, 4)
+        r = model.upsample_estimate(p)
+        self.assertTrue(torch.allclose(r[:, :2], torch.full_like(r[:, :2], 2.0)))
+        self.assertTrue(torch.allclose(r[:, 2:], torch.ones_like(r[:, 2:])))
+
+    def test_bad_size_is_a_clear_error(self):
+        with self.assertRaisesRegex(ValueError, "multiple of 16"):
+            model.build("half")(torch.rand(1, 6, 50, 64))
+        with self.assertRaisesRegex(ValueError, "unknown variant"):
+            model.build("quarter")
+
+
+class Loss(unittest.TestCase):
+    def test_unknown_flow_is_masked(self):
+        flow = torch.zeros(1, 2, 16, 16)
+        flow[:, :, :8] = 1e10
+        pred = [torch.zeros(1, 4, 16, 16)]
+        pred[0][:, :2, 8:] = 1.0  # error 1 only on known pixels
+        total, _ = loss.multiscale_loss(pred, flow)
+        s = torch.nn.functional.softplus(torch.tensor(0.0))
+        self.assertAlmostEqual(float(total), float(1.0 / (s + model.SIGMA_EPS) + s), places=5)
+        # the unknown half changes nothing whatever is predicted there
+        pred[0][:, :2, :8] = 1e6
+        self.assertAlmostEqual(float(loss.multiscale_loss(pred, flow)[0]), float(total), places=4)
+
+    def test_sigma_optimum_is_sqrt_error(self):
+        flow = torch.zeros(1, 2, 4, 4)
+        best_u, best = None, None
+        for u in np.linspace(-3, 4, 701):
+            p = torch.zeros(1, 4, 4, 4)
+            p[:, :2] = 4.0  # |error| = 4 on both components
+            p[:, 2:] = float(u)
+            v = float(loss.multiscale_loss([p], flow)[0])
+            if best is None or v < best:
+                best, best_u = v, u
+        sigma = float(torch.nn.functional.softplus(torch.tensor(best_u))) + model.SIGMA_EPS
+        self.assertAlmostEqual(sigma, 2.0, delta=0.02)
+
+    def test_gt_downsampling_scales_flow(self):
+        flow = torch.full((1, 2, 16, 16), 8.0)
+        mask = loss.valid_mask(flow)
+        q, m = loss.downsample_gt(flow, mask, 4)
+        self.assertEqual(tuple(q.shape), (1, 2, 4, 4))
+        self.assertTrue(torch.allclose(q, torch.full_like(q, 2.0)))
+        self.assertTrue(bool((m == 1).all()))
+
+    def test_training_steps_lower_the_loss(self):
+        torch.manual_seed(0)
+        net = model.build("half")
+        rng = np.random.default_rng(0)
+        xs, ys = [], []
+        for _ in range(2):
+            f1, f2, flow = shifted_pair(rng, 64, 48, 2, -1)
+            fr = np.stack([f1, f1, f1, f2, f2, f2]).astype(np.float32) / 255.0
+            xs.append(fr)
+            ys.append(flow.transpose(2, 0, 1))
+        x, q = torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys))
+        opt = torch.optim.Adam(net.parameters(), lr=2e-4)
+        first = None
+        for _ in range(8):
+            total, _ = loss.multiscale_loss(net(x), q)
+            first = float(total) if first is None else first
+            opt.zero_grad()
+            total.backward()
+            opt.step()
+        with torch.no_grad():
+            last = float(loss.multiscale_loss(net(x), q)[0])
+        self.assertLess(last, 0.9 * first)
+
+
+class Data(unittest.TestCase):
+    def setUp(self):
+        self.tmp = tempfile.mkdtemp()
+
+    def tearDown(self):
+        shutil.rmtree(self.tmp)
+
+    def test_flo_round_trip_and_bad_magic(self):
+        flow = np.random.default_rng(1).normal(size=(5, 7, 2)).astype(np.float32)
+        p = os.path.join(self.tmp, "a.flo")
+        data.write_flo(p, flow)
+        np.testing.assert_array_equal(data.read_flo(p), flow)
+        with open(p, "r+b") as f:
+            f.write(b"ABCD")
+        with self.assertRaisesRegex(data.DataError, "magic"):
+            data.read_flo(p)
+        data.write_flo(p, flow)
+        with open(p, "r+b") as f:
+            f.truncate(40)
+        with self.assertRaisesRegex(data.DataError, "truncated"):
+            data.read_flo(p)
+
+    def test_flips_keep_flow_consistent(self):
+        # After any crop/flip, frame2 at (x + u, y + v) must equal frame1 at (x, y).
+        write_dataset(self.tmp, n_train=4, n_val=1)
+        train_set = data.load_split(self.tmp, "train", log=None)
+        s = data.BatchSampler(train_set, 4, 48, 32, seed=3)
+        flips = set()
+        for step in range(6):
+            x, q = s.batch_at(step)
+            for i in range(len(x)):
+                f1, f2, u, v = x[i, 0], x[i, 3], q[i, 0], q[i, 1]
+                ok = np.abs(u) < 1e9
+                ys, xs = np.nonzero(ok)
+                tx, ty = xs + u[ok].astype(int), ys + v[ok].astype(int)
+                inside = (tx >= 0) & (tx < 48) & (ty >= 0) & (ty < 32)
+                np.testing.assert_array_equal(f2[ty[inside], tx[inside]], f1[ys[inside], xs[inside]])
+                flips.add((bool(u[ok][0] < 0), bool(v[ok][0] < 0)))
+        self.assertGreater(len(flips), 1)
+        # deterministic: the same step gives the same batch
+        a, _ = s.batch_at(4)
+        b, _ = data.BatchSampler(train_set, 4, 48, 32, seed=3).batch_at(4)
+        np.testing.assert_array_equal(a, b)
+
+    def test_missing_manifest_is_a_clear_error(self):
+        with self.assertRaisesRegex(data.DataError, "manifest.json not found"):
+            data.load_split(self.tmp, "train")
+
+
+class TrainAndExport(unittest.TestCase):
+    def setUp(self):
+        self.tmp = tempfile.mkdtemp()
+        self.data = os.path.join(self.tmp, "data")
+        write_dataset(self.data)
+
+    def tearDown(self):
+        shutil.rmtree(self.tmp)
+
+    def run_train(self, run, steps, resume=False):
+        argv = [
+            "--data", self.data, "--variant", "half", "--width", "48", "--height", "32",
+            "--batch", "2", "--steps", str(steps), "--log-every", "2", "--val-every", "2",
+            "--run-dir", run,
+        ]
+        train.main(argv + (["--resume"] if resume else []))
+
+    def test_resume_matches_uninterrupted_run(self):
+        a, b = os.path.join(self.tmp, "a"), os.path.join(self.tmp, "b")
+        self.run_train(a, 4)
+        self.run_train(b, 2)
+        self.run_train(b, 4, resume=True)
+        wa = torch.load(os.path.join(a, "checkpoints", "last.pt"), weights_only=False)
+        wb = torch.load(os.path.join(b, "checkpoints", "last.pt"), weights_only=False)
+        self.assertEqual(wa["step"], 4)
+        self.assertEqual(wb["step"], 4)
+        for k in wa["model"]:
+            self.assertTrue(torch.equal(wa["model"][k], wb["model"][k]), k)
+        with open(os.path.join(a, "log.jsonl")) as f:
+            recs = [json.loads(line) for line in f]
+        vals = [r for r in recs if r["kind"] == "val"]
+        self.assertEqual([r["step"] for r in vals], [2, 4])
+        self.assertTrue(all(np.isfinite(r["val_epe"]) for r in vals))
+        self.assertTrue(os.path.exists(os.path.join(a, "checkpoints", "best.pt")))
+
+    def test_export_loads_in_onnxruntime(self):
+        run = os.path.join(self.tmp, "run")
+        self.run_train(run, 2)
+        out = os.path.join(self.tmp, "m.onnx")
+        export.main(["--checkpoint", os.path.join(run, "checkpoints", "best.pt"), "--out", out])
+        m = onnx.load(out)
+        self.assertLessEqual(m.ir_version, 8)
+        self.assertEqual({o.domain: o.version for o in m.opset_import}.get(""), 17)
+        meta = {p.key: p.value for p in m.metadata_props}
+        self.assertEqual(meta["minnav.output_layout"], "flow_x,flow_y,log_sigma_x,log_sigma_y")
+        self.assertEqual(meta["minnav.input_normalisation"], "gray/255")
+        self.assertEqual(meta["minnav.size_multiple"], "16")
+        self.assertEqual(meta["minnav.variant"], "half")
+        self.assertEqual(meta["minnav.train_steps"], "2")
+        for k in ("minnav.input_layout", "minnav.val_epe"):
+            self.assertIn(k, meta)
+        sess = onnxruntime.InferenceSession(out, providers=["CPUExecutionProvider"])
+        for w, h in ((64, 48), (160, 112)):
+            y = sess.run(None, {"frames": np.random.rand(1, 6, h, w).astype(np.float32)})[0]
+            self.assertEqual(y.shape, (1, 4, h, w))
+            self.assertTrue(np.isfinite(y).all())
+        diffs = export.compare(model.build("half").eval(), out, [(64, 48)])
+        # an untrained net with other weights must not match: the comparison can fail
+        self.assertGreater(max(diffs.values()), 1e-3)
+
+
+if __name__ == "__main__":
+    unittest.main(verbosity=2)

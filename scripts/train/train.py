@@ -1,0 +1,198 @@
+"""Trains the MinNav flow + uncertainty network on `minnav gen-data` output.
+
+    .venv-train/bin/python scripts/train/train.py --data data/mixed --variant half \
+        --width 256 --height 192 --steps 200000 --threads 1 --run-dir models/train/half
+    # continue where it stopped (same arguments plus --resume):
+    .venv-train/bin/python scripts/train/train.py ... --resume
+
+Writes RUN_DIR/log.jsonl (one JSON object a line: kind "train" with loss, per-level loss, batch
+EPE, samples/s; kind "val" with validation EPE and loss) and RUN_DIR/checkpoints/{last,best}.pt
+(ignored by git). Loss: paper Eq. 1 summed over the five levels (loss.py); Adam.
+Deterministic: the same seed and arguments give the same batches and, on one thread, the same
+weights; --resume continues the same batch sequence.
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from data import BatchSampler, DataError, crop_to_multiple, load_split  # noqa: E402
+from loss import epe_sums, multiscale_loss  # noqa: E402
+from model import SIZE_MULTIPLE, VARIANTS, build, count_params  # noqa: E402
+
+
+def parse_args(argv=None):
+    a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    a.add_argument("--data", required=True, help="folder written by `minnav gen-data` (manifest.json inside)")
+    a.add_argument("--variant", choices=sorted(VARIANTS), default="half")
+    a.add_argument("--width", type=int, default=256, help="training crop width (multiple of 16)")
+    a.add_argument("--height", type=int, default=192, help="training crop height (multiple of 16)")
+    a.add_argument("--batch", type=int, default=8)
+    a.add_argument("--lr", type=float, default=2e-4)
+    a.add_argument("--steps", type=int, default=100000, help="total optimiser steps")
+    a.add_argument("--clip", type=float, default=10.0, help="gradient-norm clip (0: off)")
+    a.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--run-dir", required=True, help="log.jsonl and checkpoints/ go here")
+    a.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoints/last.pt")
+    a.add_argument("--log-every", type=int, default=50)
+    a.add_argument("--val-every", type=int, default=1000)
+    a.add_argument("--val-count", type=int, default=200, help="validation pairs used (first N of the split)")
+    a.add_argument("--train-limit", type=int, default=None, help="use only the first N training pairs")
+    a.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    args = a.parse_args(argv)
+    for name in ("width", "height"):
+        v = getattr(args, name)
+        if v <= 0 or v % SIZE_MULTIPLE:
+            a.error(f"--{name} {v} must be a positive multiple of {SIZE_MULTIPLE}")
+    if args.batch <= 0 or args.steps <= 0 or args.threads <= 0:
+        a.error("--batch, --steps and --threads must be positive")
+    return args
+
+
+def save_atomic(obj, path):
+    tmp = path + ".tmp"
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+@torch.no_grad()
+def validate(net, val, device):
+    net.eval()
+    e_sum, n_px, l_sum = 0.0, 0, 0.0
+    for frames, flow, _ in val:
+        fr, fl = crop_to_multiple(frames, flow, SIZE_MULTIPLE)
+        x = torch.from_numpy(np.ascontiguousarray(fr, np.float32)[None] / 255.0).to(device)
+        q = torch.from_numpy(np.ascontiguousarray(fl)[None]).to(device)
+        preds = net(x)
+        loss, _ = multiscale_loss(preds, q)
+        s, n = epe_sums(preds[-1][:, :2], q)
+        e_sum, n_px, l_sum = e_sum + s, n_px + n, l_sum + float(loss)
+    net.train()
+    return e_sum / max(n_px, 1), l_sum / max(len(val), 1)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    np.random.seed(args.seed)
+    device = torch.device(args.device)
+    ckpt_dir = os.path.join(args.run_dir, "checkpoints")
+    os.makedirs(ckpt_dir, exist_ok=True)
+    last_path, best_path = os.path.join(ckpt_dir, "last.pt"), os.path.join(ckpt_dir, "best.pt")
+    log_path = os.path.join(args.run_dir, "log.jsonl")
+
+    net = build(args.variant).to(device)
+    opt = torch.optim.Adam(net.parameters(), lr=args.lr)
+    step, best_epe = 0, float("inf")
+    if args.resume:
+        if not os.path.exists(last_path):
+            sys.exit(f"error: --resume given but {last_path} does not exist: start without --resume")
+        ck = torch.load(last_path, map_location=device, weights_only=False)
+        if ck["variant"] != args.variant:
+            sys.exit(f"error: {last_path} holds variant {ck['variant']}, not {args.variant}: pass --variant {ck['variant']}")
+        net.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        for g in opt.param_groups:
+            g["lr"] = args.lr
+        step, best_epe = ck["step"], ck["best_val_epe"]
+        print(f"resumed from {last_path} at step {step} (best val EPE {best_epe:.4f})", flush=True)
+    elif os.path.exists(last_path):
+        sys.exit(f"error: {last_path} exists: pass --resume to continue it, or choose another --run-dir")
+
+    try:
+        train = load_split(args.data, "train", args.train_limit)
+        val = load_split(args.data, "val", args.val_count)
+        sampler = BatchSampler(train, args.batch, args.width, args.height, args.seed)
+    except DataError as e:
+        sys.exit(f"error: {e}")
+    if sampler.skipped:
+        print(f"skipped {sampler.skipped} training pairs smaller than {args.width}x{args.height}", flush=True)
+    if not val:
+        sys.exit(f"error: {args.data} has no val pairs in its manifest: regenerate with a val split")
+    print(
+        f"variant {args.variant}: {count_params(net)} parameters; {len(sampler.samples)} training pairs, "
+        f"{len(val)} val; crops {args.width}x{args.height}, batch {args.batch}, lr {args.lr}, "
+        f"{args.threads} thread(s), device {device}",
+        flush=True,
+    )
+
+    def checkpoint(path):
+        save_atomic(
+            {
+                "model": net.state_dict(),
+                "optimizer": opt.state_dict(),
+                "step": step,
+                "best_val_epe": best_epe,
+                "variant": args.variant,
+                "args": vars(args),
+            },
+            path,
+        )
+
+    log = open(log_path, "a")
+    net.train()
+    t_last, n_last = time.time(), 0
+    run_loss, run_epe, run_levels = 0.0, 0.0, None
+    while step < args.steps:
+        xb, yb = sampler.batch_at(step)
+        x, q = torch.from_numpy(xb).to(device), torch.from_numpy(yb).to(device)
+        preds = net(x)
+        loss, levels = multiscale_loss(preds, q)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if args.clip > 0:
+            torch.nn.utils.clip_grad_norm_(net.parameters(), args.clip)
+        opt.step()
+        step += 1
+        with torch.no_grad():
+            s, n = epe_sums(preds[-1][:, :2].detach(), q)
+        run_loss += float(loss)
+        run_epe += s / max(n, 1)
+        run_levels = levels if run_levels is None else [a + b for a, b in zip(run_levels, levels)]
+        n_last += 1
+        if step % args.log_every == 0 or step == args.steps:
+            dt = time.time() - t_last
+            rec = {
+                "kind": "train",
+                "step": step,
+                "loss": run_loss / n_last,
+                "level_loss": [v / n_last for v in run_levels],
+                "batch_epe": run_epe / n_last,
+                "samples_per_s": n_last * args.batch / dt,
+                "lr": args.lr,
+                "time": time.time(),
+            }
+            log.write(json.dumps(rec) + "\n")
+            log.flush()
+            print(
+                f"step {step}: loss {rec['loss']:.4f} batch EPE {rec['batch_epe']:.3f} "
+                f"{rec['samples_per_s']:.1f} samples/s",
+                flush=True,
+            )
+            t_last, n_last, run_loss, run_epe, run_levels = time.time(), 0, 0.0, 0.0, None
+        if step % args.val_every == 0 or step == args.steps:
+            epe, vloss = validate(net, val, device)
+            improved = epe < best_epe
+            if improved:
+                best_epe = epe
+            log.write(json.dumps({"kind": "val", "step": step, "val_epe": epe, "val_loss": vloss, "time": time.time()}) + "\n")
+            log.flush()
+            print(f"step {step}: val EPE {epe:.4f} (best {best_epe:.4f}) val loss {vloss:.4f}", flush=True)
+            if improved:
+                checkpoint(best_path)
+            checkpoint(last_path)
+            t_last = time.time()  # keep validation out of the throughput figure
+    log.close()
+
+
+if __name__ == "__main__":
+    main()
