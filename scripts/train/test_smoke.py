@@ -156,7 +156,7 @@ class Loss(unittest.TestCase):
         first = None
         for _ in range(8):
             total, _ = loss.multiscale_loss(net(x), q)
-            first = float(total) if first is None else first
+            first = float(total.detach()) if first is None else first
             opt.zero_grad()
             total.backward()
             opt.step()

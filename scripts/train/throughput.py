@@ -31,9 +31,9 @@ def main():
     args = a.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    net = build(args.variant)
+    net = build(args.variant).to(memory_format=torch.channels_last)  # as train.py
     opt = torch.optim.Adam(net.parameters(), lr=1e-4)
-    x = torch.rand(args.batch, 6, args.height, args.width)
+    x = torch.rand(args.batch, 6, args.height, args.width).contiguous(memory_format=torch.channels_last)
     q = torch.randn(args.batch, 2, args.height, args.width) * 5
     for i in range(args.warmup + args.steps):
         if i == args.warmup:

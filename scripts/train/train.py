@@ -90,7 +90,10 @@ def main(argv=None):
     last_path, best_path = os.path.join(ckpt_dir, "last.pt"), os.path.join(ckpt_dir, "best.pt")
     log_path = os.path.join(args.run_dir, "log.jsonl")
 
-    net = build(args.variant).to(device)
+    # channels-last: oneDNN's convolutions run about 25 % faster so on CPU (measured with
+    # throughput.py's setup), same results up to float rounding order.
+    cl = torch.channels_last
+    net = build(args.variant).to(device, memory_format=cl)
     opt = torch.optim.Adam(net.parameters(), lr=args.lr)
     step, best_epe = 0, float("inf")
     if args.resume:
@@ -144,7 +147,8 @@ def main(argv=None):
     run_loss, run_epe, run_levels = 0.0, 0.0, None
     while step < args.steps:
         xb, yb = sampler.batch_at(step)
-        x, q = torch.from_numpy(xb).to(device), torch.from_numpy(yb).to(device)
+        x = torch.from_numpy(xb).to(device).contiguous(memory_format=cl)
+        q = torch.from_numpy(yb).to(device)
         preds = net(x)
         loss, levels = multiscale_loss(preds, q)
         opt.zero_grad(set_to_none=True)
