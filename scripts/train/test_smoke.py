@@ -31,6 +31,7 @@ except ImportError as e:  # pragma: no cover
     sys.exit(0)
 
 import data  # noqa: E402
+import eval_onnx  # noqa: E402
 import export  # noqa: E402
 import loss  # noqa: E402
 import model  # noqa: E402
@@ -165,6 +166,19 @@ class Loss(unittest.TestCase):
         self.assertLess(last, 0.9 * first)
 
 
+class Spearman(unittest.TestCase):
+    def test_rank_correlation(self):
+        a = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+        self.assertAlmostEqual(eval_onnx.spearman(a, a ** 3), 1.0)
+        self.assertAlmostEqual(eval_onnx.spearman(a, -a), -1.0)
+        # ties get average ranks: ranks of b are 0.5, 0.5, 2, 3, 4
+        b = np.array([1.0, 1.0, 2.0, 3.0, 4.0])
+        rb = np.array([0.5, 0.5, 2, 3, 4])
+        ra = np.arange(5.0)
+        expect = np.corrcoef(ra, rb)[0, 1]
+        self.assertAlmostEqual(eval_onnx.spearman(a, b), expect)
+
+
 class Data(unittest.TestCase):
     def setUp(self):
         self.tmp = tempfile.mkdtemp()
@@ -270,6 +284,25 @@ class TrainAndExport(unittest.TestCase):
             y = sess.run(None, {"frames": np.random.rand(1, 6, h, w).astype(np.float32)})[0]
             self.assertEqual(y.shape, (1, 4, h, w))
             self.assertTrue(np.isfinite(y).all())
+        # the evaluator reads the model and the split; its EPE matches a direct computation
+        import contextlib
+        import io
+
+        buf = io.StringIO()
+        argv = sys.argv
+        sys.argv = ["eval_onnx.py", out, self.data, "--split", "val"]
+        try:
+            with contextlib.redirect_stdout(buf):
+                eval_onnx.main()
+        finally:
+            sys.argv = argv
+        reported = float(buf.getvalue().split("EPE ")[1].split()[0])
+        e_sum, n_sum = 0.0, 0
+        for frames, flow, _ in data.load_split(self.data, "val", log=None):
+            y = sess.run(None, {"frames": frames[None].astype(np.float32) / 255.0})[0]
+            s, n = loss.epe_sums(torch.from_numpy(y[:, :2]), torch.from_numpy(flow[None]))
+            e_sum, n_sum = e_sum + s, n_sum + n
+        self.assertAlmostEqual(reported, e_sum / n_sum, places=3)
         diffs = export.compare(model.build("half").eval(), out, [(64, 48)])
         # an untrained net with other weights must not match: the comparison can fail
         self.assertGreater(max(diffs.values()), 1e-3)

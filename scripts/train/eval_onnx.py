@@ -1,0 +1,98 @@
+"""Scores an exported model with ONNX Runtime on one split of a `minnav gen-data` folder.
+
+    .venv-train/bin/python scripts/train/eval_onnx.py models/minnav_flow.onnx data/mixed256 --split test
+
+Reports EPE (mean end-point error over pixels with known flow), Fl-all (share of pixels with error
+> 3 px and > 5 % of the true magnitude, KITTI) and Spearman's rank correlation between the
+predicted sigma (sqrt(sigma_x^2 + sigma_y^2)) and the actual end-point error, pooled over all
+pixels of the split (a random subsample of 200 000 pixels when there are more). Frames are fed
+as the model's metadata says (gray/255, replicated to 6 channels), cropped to the size multiple.
+Needs numpy, pillow and onnxruntime only.
+"""
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from data import DataError, load_split  # noqa: E402
+
+
+def rankdata(a):
+    order = np.argsort(a, kind="mergesort")
+    r = np.empty(len(a), np.float64)
+    r[order] = np.arange(len(a), dtype=np.float64)
+    # average ranks of ties
+    s = a[order]
+    bounds = np.flatnonzero(np.diff(s)) + 1
+    starts = np.concatenate([[0], bounds])
+    ends = np.concatenate([bounds, [len(a)]])
+    for st, en in zip(starts, ends):
+        if en - st > 1:
+            r[order[st:en]] = (st + en - 1) / 2.0
+    return r
+
+
+def spearman(a, b):
+    ra, rb = rankdata(a), rankdata(b)
+    ra -= ra.mean()
+    rb -= rb.mean()
+    return float((ra * rb).sum() / np.sqrt((ra * ra).sum() * (rb * rb).sum()))
+
+
+def main():
+    a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    a.add_argument("model")
+    a.add_argument("data")
+    a.add_argument("--split", default="test")
+    a.add_argument("--limit", type=int, default=None, help="first N pairs of the split")
+    a.add_argument("--threads", type=int, default=1)
+    args = a.parse_args()
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = args.threads
+    so.inter_op_num_threads = 1
+    sess = ort.InferenceSession(args.model, so, providers=["CPUExecutionProvider"])
+    meta = sess.get_modelmeta().custom_metadata_map
+    if meta.get("minnav.output_layout") != "flow_x,flow_y,log_sigma_x,log_sigma_y":
+        sys.exit(f"error: {args.model}: minnav.output_layout is {meta.get('minnav.output_layout')!r}, not the layout this script reads")
+    mult = int(meta.get("minnav.size_multiple", "16"))
+    try:
+        pairs = load_split(args.data, args.split, args.limit, log=None)
+    except DataError as e:
+        sys.exit(f"error: {e}")
+    if not pairs:
+        sys.exit(f"error: {args.data} has no {args.split} pairs")
+    epe_sum, fl_sum, n_px = 0.0, 0, 0
+    sig_all, err_all = [], []
+    for frames, flow, _ in pairs:
+        h, w = frames.shape[1:]
+        h, w = h - h % mult, w - w % mult
+        x = frames[None, :, :h, :w].astype(np.float32) / 255.0
+        q = flow[:, :h, :w]
+        out = sess.run(None, {"frames": x})[0][0]
+        ok = (np.abs(q) < 1e9).all(axis=0) & np.isfinite(q).all(axis=0)
+        e = np.linalg.norm(out[:2] - np.where(ok, q, 0), axis=0)
+        mag = np.linalg.norm(np.where(ok, q, 0), axis=0)
+        sigma = np.sqrt(np.exp(2 * out[2]) + np.exp(2 * out[3]))
+        epe_sum += float(e[ok].sum())
+        fl_sum += int(((e > 3.0) & (e > 0.05 * mag))[ok].sum())
+        n_px += int(ok.sum())
+        sig_all.append(sigma[ok])
+        err_all.append(e[ok])
+    sig, err = np.concatenate(sig_all), np.concatenate(err_all)
+    if len(sig) > 200_000:
+        idx = np.random.default_rng(0).choice(len(sig), 200_000, replace=False)
+        sig, err = sig[idx], err[idx]
+    zero = float(np.mean(np.concatenate([np.linalg.norm(np.where((np.abs(f) < 1e9).all(0), f, 0), axis=0).ravel() for _, f, _ in pairs])))
+    print(f"{args.model} on {args.data} {args.split}: {len(pairs)} pairs, {n_px} known pixels")
+    print(f"  EPE {epe_sum / n_px:.4f} px   Fl-all {100.0 * fl_sum / n_px:.2f} %   Spearman(sigma, |error|) {spearman(sig, err):.3f}")
+    print(f"  (zero-flow EPE on the same pairs: {zero:.4f} px)")
+
+
+if __name__ == "__main__":
+    main()
