@@ -10,7 +10,8 @@ over 1e9 mark unknown flow (kept as they are and masked by the loss).
 
 Training batches are drawn deterministically: sample order is a permutation per epoch seeded by
 (seed, epoch), crops and flips come from a generator seeded by (seed, step), so a resumed run
-sees exactly the batches an uninterrupted one would.
+sees exactly the batches an uninterrupted one would. Training flow over `max_flow` pixels in
+magnitude is treated as unknown (the 3-D generator has rare pairs of hundreds of pixels).
 """
 
 import json
@@ -111,7 +112,7 @@ def load_split(root, split, limit=None, log=sys.stdout):
 class BatchSampler:
     """Deterministic random crops and flips from an in-memory split."""
 
-    def __init__(self, samples, batch, crop_w, crop_h, seed):
+    def __init__(self, samples, batch, crop_w, crop_h, seed, max_flow=None):
         fits = [s for s in samples if s[0].shape[1] >= crop_h and s[0].shape[2] >= crop_w]
         if not fits:
             raise DataError(
@@ -121,6 +122,7 @@ class BatchSampler:
         self.samples = fits
         self.skipped = len(samples) - len(fits)
         self.batch, self.crop_w, self.crop_h, self.seed = batch, crop_w, crop_h, seed
+        self.max_flow = max_flow
         self._perm_epoch, self._perm = None, None
 
     def _index(self, g):
@@ -150,6 +152,11 @@ class BatchSampler:
                 fr = fr[:, ::-1, :]
                 fl = fl[:, ::-1, :]
                 fl[1] = np.where(np.abs(fl[1]) < 1e9, -fl[1], fl[1])
+            if self.max_flow is not None:
+                # implausibly large flow (a surface right in front of the camera) is left out
+                # of training, as unknown flow is
+                big = np.hypot(np.where(np.abs(fl[0]) < 1e9, fl[0], 0), np.where(np.abs(fl[1]) < 1e9, fl[1], 0)) > self.max_flow
+                fl[:, big] = 1e10
             xs.append(np.ascontiguousarray(fr, np.float32) / 255.0)
             ys.append(np.ascontiguousarray(fl, np.float32))
         return np.stack(xs), np.stack(ys)

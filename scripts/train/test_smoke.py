@@ -223,6 +223,16 @@ class Data(unittest.TestCase):
         b, _ = data.BatchSampler(train_set, 4, 48, 32, seed=3).batch_at(4)
         np.testing.assert_array_equal(a, b)
 
+    def test_max_flow_masks_large_flow(self):
+        write_dataset(self.tmp, n_train=4, n_val=1)
+        train_set = data.load_split(self.tmp, "train", log=None)
+        big = max(np.hypot(f[0], f[1])[2:, 2:].max() for _, f, _ in train_set)
+        self.assertGreater(big, 1.5)
+        _, q = data.BatchSampler(train_set, 4, 64, 48, seed=0, max_flow=1.5).batch_at(0)
+        known = (np.abs(q) < 1e9).all(axis=1)
+        self.assertTrue((np.hypot(q[:, 0], q[:, 1])[known] <= 1.5).all())
+        self.assertTrue((~known).sum() > 4 * 4)  # more than the 2x2 unknown patches
+
     def test_missing_manifest_is_a_clear_error(self):
         with self.assertRaisesRegex(data.DataError, "manifest.json not found"):
             data.load_split(self.tmp, "train")

@@ -37,6 +37,7 @@ def parse_args(argv=None):
     a.add_argument("--batch", type=int, default=8)
     a.add_argument("--lr", type=float, default=2e-4)
     a.add_argument("--steps", type=int, default=100000, help="total optimiser steps")
+    a.add_argument("--max-flow", type=float, default=128.0, help="training flow over this magnitude (px) is masked; 0: keep all")
     a.add_argument("--clip", type=float, default=10.0, help="gradient-norm clip (0: off)")
     a.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     a.add_argument("--seed", type=int, default=0)
@@ -114,7 +115,9 @@ def main(argv=None):
     try:
         train = load_split(args.data, "train", args.train_limit)
         val = load_split(args.data, "val", args.val_count)
-        sampler = BatchSampler(train, args.batch, args.width, args.height, args.seed)
+        sampler = BatchSampler(
+            train, args.batch, args.width, args.height, args.seed, args.max_flow if args.max_flow > 0 else None
+        )
     except DataError as e:
         sys.exit(f"error: {e}")
     if sampler.skipped:
