@@ -162,7 +162,7 @@ def main(argv=None):
         step += 1
         with torch.no_grad():
             s, n = epe_sums(preds[-1][:, :2].detach(), q)
-        run_loss += float(loss)
+        run_loss += float(loss.detach())
         run_epe += s / max(n, 1)
         run_levels = levels if run_levels is None else [a + b for a, b in zip(run_levels, levels)]
         n_last += 1
