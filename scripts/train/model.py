@@ -16,9 +16,9 @@ sigma = softplus(U) + 1e-3 (loss.py); the exported model outputs log(sigma) (exp
 
 Each decoder level sees the upsampled coarser features, the encoder features of its resolution
 (skip connection) and the upsampled coarser estimate R(P_{l-1}), so it only has to correct that
-estimate. Widths scale with `width` ("full" = 1.0, about 2.75 M parameters; "half" = 0.5, about
-0.7 M). The design follows the multi-scale residual encoder-decoder family of EdgeFlowNet; the
-code is our own.
+estimate. Widths scale with `width` ("full" = 1.0, 2.70 M parameters; "half" = 0.5, 0.68 M:
+scripts/train/count.py). The design follows the multi-scale residual encoder-decoder family of
+EdgeFlowNet; the code is our own. LeakyReLU(0.1), no normalisation layers.
 """
 
 import torch
