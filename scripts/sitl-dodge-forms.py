@@ -6,7 +6,9 @@ followed weakly). Prints one line per trial and a JSON summary.
     ARDUCOPTER_SITL=/path/to/ardupilot/build/sitl/bin/arducopter \\
         .venv/bin/python scripts/sitl-dodge-forms.py [--repeats 2] [--json FILE]
 
-It starts the SITL binary you built with ArduPilot's own instructions (never builds it), with
+With --connection tcp:HOST:PORT it uses an autopilot that is already running instead (e.g.
+`minnav autopilot-double --listen tcpin:127.0.0.1:5770`, to compare the simulator's vehicle
+model with SITL). Otherwise it starts the SITL binary you built with ArduPilot's own instructions (never builds it), with
 the parameter file of the tree it was built in (or ARDUCOPTER_DEFAULTS), on TCP 5760 + 10 *
 SITL_INSTANCE; takes off to 1.5 m in GUIDED; then, per trial, hovers, commands a dodge east or
 west (alternating) in one form for the push time, commands velocity 0, and logs
@@ -72,16 +74,16 @@ class Sitl:
             self.proc.kill()
 
 
-def connect(port, timeout_s=60):
+def connect(address, timeout_s=60):
     t0 = time.time()
     while time.time() - t0 < timeout_s:
         try:
-            m = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=1, source_component=191, autoreconnect=False)
+            m = mavutil.mavlink_connection(address, source_system=1, source_component=191, autoreconnect=False)
             if m.wait_heartbeat(timeout=10):
                 return m
         except OSError:
             time.sleep(1)
-    sys.exit(f"error: no heartbeat from SITL on TCP {port} within {timeout_s} s")
+    sys.exit(f"error: no heartbeat from {address} within {timeout_s} s")
 
 
 class Vehicle:
@@ -187,21 +189,29 @@ def main():
     a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     a.add_argument("--repeats", type=int, default=2, help="trials per form and direction (default 2)")
     a.add_argument("--json", help="write the summary here too")
+    a.add_argument("--connection", help="tcp:HOST:PORT of an autopilot already running; SITL is not started")
     args = a.parse_args()
     if args.repeats < 1:
         a.error("--repeats must be at least 1")
-    binary = os.environ.get("ARDUCOPTER_SITL")
-    if not binary or not os.access(binary, os.X_OK):
-        sys.exit("error: set ARDUCOPTER_SITL to the arducopter SITL binary you built (./waf configure --board sitl && ./waf copter)")
-    tree = os.path.abspath(os.path.join(os.path.dirname(binary), "..", "..", ".."))
-    defaults = os.environ.get("ARDUCOPTER_DEFAULTS", os.path.join(tree, "Tools/autotest/default_params/copter.parm"))
-    for f in defaults.split(","):
-        if not os.path.isfile(f):
-            sys.exit(f"error: no SITL parameter file at {f}; set ARDUCOPTER_DEFAULTS (comma-separated files, later ones win)")
-    instance = int(os.environ.get("SITL_INSTANCE", "0"))
-    sitl = Sitl(binary, defaults, instance)
+    sitl = None
+    if args.connection:
+        if not args.connection.startswith("tcp:"):
+            a.error("--connection must be tcp:HOST:PORT")
+        address = args.connection
+    else:
+        binary = os.environ.get("ARDUCOPTER_SITL")
+        if not binary or not os.access(binary, os.X_OK):
+            sys.exit("error: set ARDUCOPTER_SITL to the arducopter SITL binary you built (./waf configure --board sitl && ./waf copter), or give --connection")
+        tree = os.path.abspath(os.path.join(os.path.dirname(binary), "..", "..", ".."))
+        defaults = os.environ.get("ARDUCOPTER_DEFAULTS", os.path.join(tree, "Tools/autotest/default_params/copter.parm"))
+        for f in defaults.split(","):
+            if not os.path.isfile(f):
+                sys.exit(f"error: no SITL parameter file at {f}; set ARDUCOPTER_DEFAULTS (comma-separated files, later ones win)")
+        instance = int(os.environ.get("SITL_INSTANCE", "0"))
+        sitl = Sitl(binary, defaults, instance)
+        address = f"tcp:127.0.0.1:{5760 + 10 * instance}"
     try:
-        veh = Vehicle(connect(5760 + 10 * instance))
+        veh = Vehicle(connect(address))
         for msg_id in (mavutil.mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,):
             veh.command(mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 20000)
         print("waiting for the position estimate (about 40 s)", file=sys.stderr)
@@ -211,7 +221,7 @@ def main():
             if time.time() - t0 > 120:
                 sys.exit("error: no position estimate within 120 s")
             if veh.pos is not None and time.time() - t0 > 5:
-                veh.m.mav.set_mode_send(1, mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
+                veh.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
                 if veh.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0:
                     break
                 time.sleep(2)
@@ -251,7 +261,8 @@ def main():
             with open(args.json, "w") as f:
                 json.dump(out, f, indent=1)
     finally:
-        sitl.stop()
+        if sitl is not None:
+            sitl.stop()
 
 
 if __name__ == "__main__":
