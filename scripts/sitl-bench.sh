@@ -3,7 +3,9 @@
 # ArduPilot's own instructions (path in ARDUCOPTER_SITL), flies a scenario with `minnav sitl`
 # and prints the outcome: a line `success` or `failure <reason>`. Exit status 0 on success.
 #
-#   ARDUCOPTER_SITL=/path/to/ardupilot/build/sitl/bin/arducopter scripts/sitl-bench.sh [SCENARIO.toml | SEED]
+#   ARDUCOPTER_SITL=/path/to/ardupilot/build/sitl/bin/arducopter scripts/sitl-bench.sh [SCENARIO.toml | SEED] [MINNAV SITL OPTIONS...]
+#
+# Options after the scenario go to `minnav sitl`, e.g. `--record flight.mcap`.
 #
 # Optional: ARDUCOPTER_DEFAULTS (parameter files, comma-separated, later ones win; default:
 # Tools/autotest/default_params/copter.parm of the tree the binary was built in, then
@@ -22,6 +24,7 @@ if [ ! -x "$ARDUCOPTER_SITL" ]; then
     exit 2
 fi
 arg="${1:-0}"
+shift || true
 defaults="${ARDUCOPTER_DEFAULTS:-$(cd "$(dirname "$ARDUCOPTER_SITL")/../../.." 2>/dev/null && pwd)/Tools/autotest/default_params/copter.parm,$PWD/config/arducopter-dodge.parm}"
 IFS=, read -r -a files <<< "$defaults"
 for f in "${files[@]}"; do
@@ -57,7 +60,7 @@ cfg=()
 if [ -n "${MINNAV_CONFIG:-}" ]; then
     cfg=(--config "$MINNAV_CONFIG")
 fi
-./target/release/minnav "${cfg[@]}" sitl "${scen[@]}" --arm-and-takeoff --connection "tcpout:127.0.0.1:$port" --wait-s 180
+./target/release/minnav "${cfg[@]}" sitl "${scen[@]}" --arm-and-takeoff --connection "tcpout:127.0.0.1:$port" --wait-s 180 "$@"
 rc=$?
 set -e
 exit $rc

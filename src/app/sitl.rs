@@ -43,6 +43,21 @@ impl Layout {
     }
 }
 
+/// The vehicle state carried from its report time to `t` at the reported velocity (at most
+/// [`MAX_EXTRAPOLATION_S`] ahead; a state from the future is used as it is).
+fn extrapolate(s: &VehicleState, t: f64) -> VehicleState {
+    let dt = (t - s.t).clamp(0.0, MAX_EXTRAPOLATION_S);
+    VehicleState {
+        t: s.t + dt,
+        position_ned_m: s.position_ned_m + s.velocity_ned_m_s * dt,
+        ..*s
+    }
+}
+
+/// Longest gap between telemetry and a frame that is bridged by extrapolation (two telemetry
+/// periods at 20 Hz); older telemetry is drawn where it was reported.
+const MAX_EXTRAPOLATION_S: f64 = 0.1;
+
 /// Run `scenario` against the autopilot at `cfg.link.connection`. Returns the summary and
 /// `Ok(())` for success or `Err(reason)`.
 pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Summary, Result<(), String>)> {
@@ -100,6 +115,10 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
                 let state = *telemetry.lock().unwrap_or_else(|e| e.into_inner());
                 let (Some(lay), Some(s)) = (lay, state) else { continue };
                 let t = epoch.elapsed().as_secs_f64();
+                // Telemetry and camera both run near 20 Hz but unsynchronised: drawing at the
+                // last reported position would show two frames from one pose (zero flow), then
+                // a double step. Carry the position on at the reported velocity to the frame time.
+                let s = extrapolate(&s, t);
                 let p = lay.corridor_point(&s.position_ned_m, scenario.corridor.start_y_m);
                 let v: Vector3<f64> = s.velocity_ned_m_s;
                 scene.update(t - lay.t0, &p, &v);
@@ -178,4 +197,28 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
         .clone()
         .unwrap_or_else(|| Err(format!("ended before an outcome: {} (link {:?})", summary.end, summary.link_state)));
     Ok((summary, result))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+
+    #[test]
+    fn frames_between_telemetry_reports_are_drawn_where_the_vehicle_has_got_to() {
+        let s = VehicleState {
+            t: 10.0,
+            position_ned_m: Point3::new(1.0, 2.0, -1.5),
+            velocity_ned_m_s: Vector3::new(1.0, -0.5, 0.2),
+            attitude: UnitQuaternion::identity(),
+        };
+        let e = extrapolate(&s, 10.04);
+        assert!((e.position_ned_m - Point3::new(1.04, 1.98, -1.492)).norm() < 1e-12);
+        assert!((e.t - 10.04).abs() < 1e-12);
+        // Bounded: stale telemetry is not carried on for ever.
+        let far = extrapolate(&s, 12.0);
+        assert!((far.position_ned_m - Point3::new(1.1, 1.95, -1.48)).norm() < 1e-12);
+        // A report newer than the frame clock is used as reported.
+        assert_eq!(extrapolate(&s, 9.9).position_ned_m, s.position_ned_m);
+    }
 }
