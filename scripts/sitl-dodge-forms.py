@@ -27,7 +27,6 @@ radius).
 
 import argparse
 import json
-import math
 import os
 import subprocess
 import sys

@@ -33,6 +33,7 @@ except ImportError as e:  # pragma: no cover
 import data  # noqa: E402
 import eval_onnx  # noqa: E402
 import export  # noqa: E402
+import fixture  # noqa: E402
 import loss  # noqa: E402
 import model  # noqa: E402
 import train  # noqa: E402
@@ -316,6 +317,33 @@ class TrainAndExport(unittest.TestCase):
         diffs = export.compare(model.build("half").eval(), out, [(64, 48)])
         # an untrained net with other weights must not match: the comparison can fail
         self.assertGreater(max(diffs.values()), 1e-3)
+
+    def test_fixture_matches_its_model_and_refuses_another(self):
+        run = os.path.join(self.tmp, "run")
+        self.run_train(run, 2)
+        ck = os.path.join(run, "checkpoints", "best.pt")
+        out = os.path.join(self.tmp, "m.onnx")
+        export.main(["--checkpoint", ck, "--out", out])
+        fx = os.path.join(self.tmp, "fixture")
+        fixture.main(["--checkpoint", ck, "--pair", os.path.join(self.data, "00000"), "--onnx", out, "--out", fx])
+        f1 = np.asarray(Image.open(os.path.join(fx, "frame1.png")))
+        # 64x48 cropped to sides that are multiples of 32, 8-bit grayscale
+        self.assertEqual((f1.shape, f1.dtype), ((32, 64), np.uint8))
+        flow, sigma = data.read_flo(os.path.join(fx, "flow.flo")), data.read_flo(os.path.join(fx, "sigma.flo"))
+        self.assertEqual(flow.shape, (32, 64, 2))
+        self.assertTrue((sigma > 0).all())
+        # the written flow is the ONNX model's output on the written frames
+        f2 = np.asarray(Image.open(os.path.join(fx, "frame2.png")))
+        x = np.concatenate([np.repeat(f[None], 3, axis=0) for f in (f1, f2)]).astype(np.float32)[None] / 255.0
+        sess = onnxruntime.InferenceSession(out, providers=["CPUExecutionProvider"])
+        y = sess.run(None, {"frames": x})[0][0]
+        self.assertLess(np.abs(y[0] - flow[:, :, 0]).max(), 1e-4)
+        self.assertLess(np.abs(np.exp(y[3]) - sigma[:, :, 1]).max(), 1e-4)
+        # a model of other weights is refused, so a fixture cannot belong to another checkpoint
+        other = os.path.join(self.tmp, "other.onnx")
+        export.main(["--random", "half", "--out", other])
+        with self.assertRaises(SystemExit):
+            fixture.main(["--checkpoint", ck, "--pair", os.path.join(self.data, "00000"), "--onnx", other, "--out", fx])
 
 
 if __name__ == "__main__":
