@@ -49,8 +49,8 @@ fn independent_at(flow: &FlowField, k: &Intrinsics, vc: &nalgebra::Vector3<f64>,
     let w = flow.width;
     let (c, r) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
     let [u, v] = rot.apply(c, r, flow.u[i] as f64, flow.v[i] as f64);
-    let (nx, ny) = ((c - k.cx) / k.fx, (r - k.cy) / k.fy);
-    let (ex, ey) = (nx * vc.z - vc.x, ny * vc.z - vc.y);
+    let n = k.normalise(c, r);
+    let (ex, ey) = (n.x * vc.z - vc.x, n.y * vc.z - vc.y);
     let el2 = ex * ex + ey * ey;
     if el2 < 1e-6 {
         return [u, v];

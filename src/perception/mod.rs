@@ -29,10 +29,7 @@ impl EgoMotion {
     pub fn derotator(&self, k: &crate::geometry::Intrinsics, dt_s: f64) -> Derotator {
         Derotator {
             rot: *nalgebra::Rotation3::new(self.omega_cam_rad_s * dt_s).matrix(),
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
+            k: *k,
         }
     }
 
@@ -46,26 +43,23 @@ impl EgoMotion {
 #[derive(Clone, Copy, Debug)]
 pub struct Derotator {
     rot: nalgebra::Matrix3<f64>,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
+    k: crate::geometry::Intrinsics,
 }
 
 impl Derotator {
     /// See [`EgoMotion::derotate`].
     #[inline]
     pub fn apply(&self, c: f64, r: f64, du: f64, dv: f64) -> [f64; 2] {
-        let (xb, yb) = ((c + du - self.cx) / self.fx, (r + dv - self.cy) / self.fy);
-        let m = &self.rot;
-        let rz = m[(2, 0)] * xb + m[(2, 1)] * yb + m[(2, 2)];
+        let (k, m) = (&self.k, &self.rot);
+        let xb = k.normalise(c + du, r + dv);
+        let rz = m[(2, 0)] * xb.x + m[(2, 1)] * xb.y + m[(2, 2)];
         if rz <= 1e-6 {
             return [du, dv];
         }
-        let rx = m[(0, 0)] * xb + m[(0, 1)] * yb + m[(0, 2)];
-        let ry = m[(1, 0)] * xb + m[(1, 1)] * yb + m[(1, 2)];
-        let (xa, ya) = ((c - self.cx) / self.fx, (r - self.cy) / self.fy);
-        [(rx / rz - xa) * self.fx, (ry / rz - ya) * self.fy]
+        let rx = m[(0, 0)] * xb.x + m[(0, 1)] * xb.y + m[(0, 2)];
+        let ry = m[(1, 0)] * xb.x + m[(1, 1)] * xb.y + m[(1, 2)];
+        let xa = k.normalise(c, r);
+        [(rx / rz - xa.x) * k.fx, (ry / rz - xa.y) * k.fy]
     }
 }
 
