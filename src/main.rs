@@ -9,7 +9,7 @@ use minnav::record::writer::{Compression, ImageFormat, RecordOptions, Recorder};
 use minnav::sim::runner::{run_recorded, Method};
 use minnav::sim::scenario::Scenario;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
 #[command(
@@ -280,6 +280,18 @@ enum Cmd {
         /// Scheduled faults: heartbeat-loss@AT+FOR, mode@AT=MODE, reboot@AT (seconds; repeatable).
         #[arg(long = "fault")]
         faults: Vec<String>,
+    },
+    /// How the simulator's vehicle model answers the dodge setpoint forms that
+    /// scripts/sitl-dodge-forms.py measures against ArduCopter SITL (push 10 m/s^2 for 0.3 s
+    /// east, then velocity 0): displacement at 0.2, 0.3, 0.5 and 1 s, peak speed, time to 0.2 m.
+    /// With --compare, side by side with such a measurement, to check or fit `[vehicle]`.
+    VehicleResponse {
+        /// A JSON file written by `scripts/sitl-dodge-forms.py --json` (e.g. docs/sitl/dodge-forms-dodge-parm.json).
+        #[arg(long)]
+        compare: Option<PathBuf>,
+        /// Write the model's answers here, in the script's JSON layout.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
 }
 
@@ -858,6 +870,7 @@ fn main() -> Result<()> {
                 );
             }
         }
+        Cmd::VehicleResponse { compare, json } => vehicle_response(&cfg, compare.as_deref(), json.as_deref())?,
         Cmd::AutopilotDouble {
             listen,
             position_ready_s,
@@ -894,6 +907,61 @@ fn main() -> Result<()> {
                 ap.setpoints_rejected
             );
         }
+    }
+    Ok(())
+}
+
+/// `minnav vehicle-response`: the model's answers, and a measurement's beside them.
+fn vehicle_response(cfg: &Config, compare: Option<&Path>, json: Option<&Path>) -> Result<()> {
+    use minnav::sim::response::{all_forms, HORIZONS_S};
+    let model = all_forms(&cfg.vehicle);
+    let measured: Option<serde_json::Value> = match compare {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading --compare {}", p.display()))?;
+            let v: serde_json::Value = serde_json::from_str(&text).with_context(|| {
+                format!(
+                    "--compare {}: not JSON; give a file written by scripts/sitl-dodge-forms.py --json",
+                    p.display()
+                )
+            })?;
+            if !v["mean"].is_object() {
+                bail!(
+                    "--compare {}: no \"mean\" object; give a file written by scripts/sitl-dodge-forms.py --json",
+                    p.display()
+                );
+            }
+            Some(v)
+        }
+        None => None,
+    };
+    let hs: Vec<String> = HORIZONS_S.iter().map(|h| format!("{h:?}")).collect();
+    println!(
+        "| form | source | {} | peak m/s | to 0.2 m s |",
+        hs.iter().map(|h| format!("{h} s (m)")).collect::<Vec<_>>().join(" | ")
+    );
+    println!("|---|---|{}---|---|", "---|".repeat(hs.len()));
+    let cell = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
+    for (form, r) in minnav::sim::response::FORMS.iter().filter_map(|f| model.get(*f).map(|r| (f, r))) {
+        let d: Vec<String> = hs.iter().map(|h| cell(r.displacement_m.get(h).copied())).collect();
+        println!(
+            "| {form} | model | {} | {:.2} | {} |",
+            d.join(" | "),
+            r.peak_speed_m_s,
+            cell(Some(r.time_to_0_2_m_s))
+        );
+        if let Some(m) = measured.as_ref().map(|v| &v["mean"][*form]) {
+            let d: Vec<String> = hs.iter().map(|h| cell(m["displacement_m"][h].as_f64())).collect();
+            println!(
+                "| {form} | measured | {} | {} | {} |",
+                d.join(" | "),
+                cell(m["peak_speed_m_s"].as_f64()),
+                cell(m["time_to_0.2_m_s"].as_f64())
+            );
+        }
+    }
+    if let Some(p) = json {
+        let out = serde_json::json!({ "source": "minnav vehicle-response", "vehicle": cfg.vehicle, "mean": model });
+        std::fs::write(p, serde_json::to_string_pretty(&out)? + "\n").with_context(|| format!("writing --json {}", p.display()))?;
     }
     Ok(())
 }

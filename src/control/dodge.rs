@@ -126,13 +126,14 @@ impl DodgePlanner {
             .expect("at least one candidate")
     }
 
-    /// A new threat starts (or restarts) a manoeuvre.
+    /// A new threat starts a manoeuvre unless one is running.
     /// `blocked`: the newest fraction of each image sector that is not free, if known.
     pub fn on_threat(&mut self, now: f64, threat: &Threat, state: &VehicleState, fence: &Geofence, blocked: Option<&[f64; SECTORS]>) {
-        if let Some(m) = self.active {
-            if now - m.start < self.cfg.duration_s {
-                return; // already pushing
-            }
+        if self.active.is_some_and(|m| now - m.start < self.cfg.duration_s + self.cfg.brake_s) {
+            // Pushing or braking: the vehicle lags its setpoints by a few tenths of a second,
+            // so a second push (the obstacle is still in view as it passes) would add to the
+            // first one's speed, and one in another direction would first have to undo it.
+            return;
         }
         let d = self.plan_ned(
             image_direction(&threat.centre, &threat.image_velocity),
@@ -212,5 +213,46 @@ mod tests {
         assert!(d.y > 0.5 && d.y < 0.8 && d.z.abs() > 0.5, "45 degrees off: {d:?}");
         let d2 = planner.plan_ned(right, &motion, &state, &fence, Some(&[0.9; SECTORS]));
         assert!(d2.y > 0.99, "all blocked: the preferred direction after all: {d2:?}");
+    }
+
+    #[test]
+    fn a_threat_seen_while_the_manoeuvre_runs_does_not_push_again() {
+        use crate::config::Config;
+        use nalgebra::{Point3, UnitQuaternion};
+        let cfg = Config::default_config().dodge;
+        let mut planner = DodgePlanner::new(cfg.clone());
+        let state = VehicleState {
+            t: 0.0,
+            position_ned_m: Point3::new(5.0, 0.0, -1.5),
+            velocity_ned_m_s: Vector3::zeros(),
+            attitude: UnitQuaternion::identity(),
+        };
+        let fence = Geofence {
+            min: Point3::new(-10.0, -10.0, -10.0),
+            max: Point3::new(10.0, 10.0, 10.0),
+        };
+        let threat = |t: f64, x: f64| Threat {
+            t,
+            centre: Vector2::new(x, 0.0),
+            image_velocity: Vector2::new(0.0, 1.0),
+            area_fraction: 0.01,
+            bbox_px: [0, 0, 1, 1],
+        };
+        // Obstacle on the left: push right (east for a north-facing camera).
+        planner.on_threat(0.0, &threat(0.0, -0.2), &state, &fence, None);
+        let first = planner.active().expect("a manoeuvre");
+        assert!(first.direction_ned[1] > 0.9);
+        // While braking, the obstacle passes to the right: no second push, no reversal.
+        let braking = cfg.duration_s + 0.5 * cfg.brake_s;
+        assert!(planner.command(braking).is_some_and(|sp| sp.accel_m_s2.is_none()), "braking");
+        planner.on_threat(braking, &threat(braking, 0.2), &state, &fence, None);
+        assert_eq!(planner.active(), Some(first));
+        assert_eq!(planner.count, 1);
+        // Once it has ended, a new threat starts a new manoeuvre.
+        let after = cfg.duration_s + cfg.brake_s + 0.01;
+        assert!(planner.command(after).is_none());
+        planner.on_threat(after, &threat(after, 0.2), &state, &fence, None);
+        assert_eq!(planner.count, 2);
+        assert!(planner.active().expect("a second manoeuvre").direction_ned[1] < -0.9);
     }
 }

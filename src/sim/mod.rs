@@ -6,6 +6,7 @@ pub mod autopilot;
 pub mod frames;
 pub mod plot;
 pub mod render;
+pub mod response;
 pub mod rng;
 pub mod runner;
 pub mod scenario;
