@@ -194,6 +194,9 @@ pub struct NavigatorConfig {
     pub forward_pass_depth_m: f64,
     pub forward_pass_beyond_m: f64,
     pub forward_standoff_m: f64,
+    /// A forward leg ends this many seconds of the present forward speed before its distance
+    /// (what the vehicle coasts while it stops).
+    pub forward_coast_s: f64,
     /// Before exploring, wait until the vehicle slows below this.
     pub settle_speed_m_s: f64,
     pub settle_timeout_s: f64,
@@ -501,6 +504,7 @@ impl Config {
         nonneg("navigator.forward_pass_depth_m", n.forward_pass_depth_m)?;
         nonneg("navigator.forward_pass_beyond_m", n.forward_pass_beyond_m)?;
         nonneg("navigator.forward_standoff_m", n.forward_standoff_m)?;
+        nonneg("navigator.forward_coast_s", n.forward_coast_s)?;
         pos("navigator.settle_speed_m_s", n.settle_speed_m_s)?;
         pos("navigator.settle_timeout_s", n.settle_timeout_s)?;
         pos("navigator.min_altitude_m", n.min_altitude_m)?;

@@ -39,7 +39,12 @@ pub enum Phase {
     },
     Forward {
         since: f64,
+        /// Nominal time at the forward speed; the leg ends once the vehicle has covered
+        /// `distance_m` from `start_ned` along its heading (a lagging vehicle takes longer),
+        /// or after twice this plus a second.
         duration_s: f64,
+        distance_m: f64,
+        start_ned: [f64; 3],
     },
     Done,
 }
@@ -119,7 +124,7 @@ impl Navigator {
     fn wants_percept(&self, t: f64) -> bool {
         match self.phase {
             Phase::Explore { since } if self.explore => t >= since + 0.5 * self.cfg.explore_duration_s,
-            Phase::Forward { since, duration_s } if !self.explore => t >= since + 0.5 * duration_s,
+            Phase::Forward { since, duration_s, .. } if !self.explore => t >= since + 0.5 * duration_s,
             _ => false,
         }
     }
@@ -186,9 +191,16 @@ impl Navigator {
                             }
                             _ => {
                                 self.rechecked = false;
-                                let duration_s = self.forward_distance_m() / c.forward_speed_m_s;
-                                tracing::debug!(t = now, y = state.position_ned_m.y, h = state.altitude_m(), duration_s, yaw_deg = state.yaw().to_degrees(), v = ?state.velocity_ned_m_s, "forward");
-                                Phase::Forward { since: now, duration_s }
+                                let distance_m = self.forward_distance_m();
+                                let duration_s = distance_m / c.forward_speed_m_s;
+                                tracing::debug!(t = now, y = state.position_ned_m.y, h = state.altitude_m(), distance_m, yaw_deg = state.yaw().to_degrees(), v = ?state.velocity_ned_m_s, "forward");
+                                let p = state.position_ned_m;
+                                Phase::Forward {
+                                    since: now,
+                                    duration_s,
+                                    distance_m,
+                                    start_ned: [p.x, p.y, p.z],
+                                }
                             }
                         };
                         continue;
@@ -196,8 +208,17 @@ impl Navigator {
                     let rate = self.heading_pid(err, now);
                     return Setpoint::velocity(now, SetpointFrame::BodyNed, Vector3::zeros(), Yaw::Rate(rate));
                 }
-                Phase::Forward { since, duration_s } => {
-                    if now - since >= duration_s {
+                Phase::Forward {
+                    since,
+                    duration_s,
+                    distance_m,
+                    start_ned,
+                } => {
+                    let heading = heading_to_ned(&Vector3::x(), state.yaw());
+                    let covered = (state.position_ned_m.coords - Vector3::from(start_ned)).dot(&heading);
+                    // What the vehicle still coasts once it is told to stop.
+                    let coast = state.velocity_ned_m_s.dot(&heading).max(0.0) * c.forward_coast_s;
+                    if covered + coast >= distance_m || now - since >= 2.0 * duration_s + 1.0 {
                         self.iterations += 1;
                         self.phase = Phase::Settle { since: now };
                         continue;
@@ -398,8 +419,8 @@ mod tests {
                 let mut f = free_at(t, 0.0, 0.0);
                 f.boundary_depth_m = depth;
                 nav.step(t, &state(t, 0.0), Some(&f));
-                if let Phase::Forward { duration_s, .. } = nav.phase() {
-                    forward = Some(duration_s * cfg.forward_speed_m_s);
+                if let Phase::Forward { distance_m, .. } = nav.phase() {
+                    forward = Some(distance_m);
                 }
                 t += 0.02;
             }
@@ -409,6 +430,39 @@ mod tests {
                 "depth {depth:?}: forward {got} m, expected {expected} m"
             );
         }
+    }
+
+    #[test]
+    fn a_forward_leg_ends_on_distance_covered_not_on_time() {
+        let cfg = Config::default_config().navigator;
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let mut t = 0.0;
+        while t < 6.0 && !matches!(nav.phase(), Phase::Forward { .. }) {
+            nav.step(t, &state(t, 0.0), Some(&free_at(t, 0.0, 0.0)));
+            t += 0.02;
+        }
+        let Phase::Forward {
+            duration_s, distance_m, ..
+        } = nav.phase()
+        else {
+            panic!("reaches forward");
+        };
+        // A vehicle that lags (here: has not moved at all) is still commanded forward after the
+        // nominal time.
+        let late = t + duration_s + 0.1;
+        let sp = nav.step(late, &state(late, 0.0), None);
+        assert!(sp.velocity_m_s.is_some_and(|v| v.x > 0.0), "still forward: {sp:?}");
+        // Moving at the forward speed, it stops once covered + coast reaches the distance.
+        let speed = cfg.forward_speed_m_s;
+        let mut at = |covered: f64| {
+            let mut s = state(late, 0.0);
+            s.position_ned_m.x += covered;
+            s.velocity_ned_m_s.x = speed;
+            nav.step(late, &s, None);
+            matches!(nav.phase(), Phase::Forward { .. })
+        };
+        assert!(at(distance_m - speed * cfg.forward_coast_s - 0.05), "short of the distance");
+        assert!(!at(distance_m - speed * cfg.forward_coast_s + 0.01), "leg over");
     }
 
     #[test]
