@@ -59,6 +59,11 @@ pub struct VehicleConfig {
     pub position_gain_1_s: f64,
     /// Velocity-error to acceleration gain (ArduCopter PSC_VELXY_P).
     pub velocity_gain_1_s: f64,
+    /// Under velocity and acceleration targets ArduCopter Guided keeps a position target
+    /// integrated from its (acceleration-limited) velocity target, re-initialised at the
+    /// vehicle's state when the setpoint kind changes, and corrects toward it with this gain;
+    /// 0 = no position memory (GUID_OPTIONS bit 4).
+    pub velocity_position_gain_1_s: f64,
     pub max_yaw_rate_deg_s: f64,
     pub yaw_gain_1_s: f64,
     /// Velocity / acceleration targets older than this are dropped (ArduCopter GUID_TIMEOUT).
@@ -424,6 +429,7 @@ impl Config {
         pos("vehicle.response_time_constant_s", v.response_time_constant_s)?;
         pos("vehicle.position_gain_1_s", v.position_gain_1_s)?;
         pos("vehicle.velocity_gain_1_s", v.velocity_gain_1_s)?;
+        nonneg("vehicle.velocity_position_gain_1_s", v.velocity_position_gain_1_s)?;
         pos("vehicle.max_yaw_rate_deg_s", v.max_yaw_rate_deg_s)?;
         pos("vehicle.yaw_gain_1_s", v.yaw_gain_1_s)?;
         pos("vehicle.guided_timeout_s", v.guided_timeout_s)?;

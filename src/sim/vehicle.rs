@@ -22,6 +22,11 @@ pub struct Vehicle {
     pub yaw_rate: f64,
     /// Velocity target integrated from acceleration-only setpoints.
     vel_target: Vector3<f64>,
+    /// ArduCopter's position memory under velocity / acceleration targets: the position its
+    /// velocity target integrates to, and that velocity target (acceleration-limited from the
+    /// vehicle's velocity when the setpoint kind last changed).
+    pos_memory: Vector3<f64>,
+    vel_memory: Vector3<f64>,
     setpoint: Option<Setpoint>,
     setpoint_received: f64,
 }
@@ -37,6 +42,8 @@ impl Vehicle {
             yaw,
             yaw_rate: 0.0,
             vel_target: Vector3::zeros(),
+            pos_memory: position.coords,
+            vel_memory: Vector3::zeros(),
             setpoint: None,
             setpoint_received: 0.0,
         }
@@ -59,13 +66,11 @@ impl Vehicle {
             sp.position_m = sp.position_m.map(|p| self.position.coords + heading_to_ned(&p, self.yaw));
         }
         sp.frame = SetpointFrame::LocalNed;
-        if sp.accel_m_s2.is_some() && sp.velocity_m_s.is_none() && sp.position_m.is_none() {
-            let fresh = self
-                .setpoint
-                .is_some_and(|p| p.accel_m_s2.is_some() && p.velocity_m_s.is_none() && p.position_m.is_none());
-            if !fresh {
-                self.vel_target = self.velocity;
-            }
+        // A change of setpoint kind re-initialises the autopilot's targets at the vehicle's state.
+        if self.setpoint.is_none_or(|p| kind(&p) != kind(&sp)) {
+            self.vel_target = self.velocity;
+            self.pos_memory = self.position.coords;
+            self.vel_memory = self.velocity;
         }
         self.setpoint = Some(sp);
         self.setpoint_received = now;
@@ -101,10 +106,17 @@ impl Vehicle {
                     }
                     a_des = c.velocity_gain_1_s * (v_des - self.velocity) + sp.accel_m_s2.unwrap_or_default();
                 } else if let Some(v) = sp.velocity_m_s {
-                    a_des = c.velocity_gain_1_s * (limit(v, c.max_speed_m_s) - self.velocity) + sp.accel_m_s2.unwrap_or_default();
+                    let v = limit(v, c.max_speed_m_s);
+                    let dv = limit(v - self.vel_memory, c.max_accel_m_s2 * dt);
+                    self.vel_memory += dv;
+                    self.pos_memory += self.vel_memory * dt;
+                    let pull = c.velocity_position_gain_1_s * (self.pos_memory - self.position.coords);
+                    a_des = c.velocity_gain_1_s * (v + pull - self.velocity) + sp.accel_m_s2.unwrap_or_default();
                 } else if let Some(a) = sp.accel_m_s2 {
                     self.vel_target = limit(self.vel_target + a * dt, c.max_speed_m_s);
-                    a_des = a + c.velocity_gain_1_s * (self.vel_target - self.velocity);
+                    self.pos_memory += self.vel_target * dt;
+                    let pull = c.velocity_position_gain_1_s * (self.pos_memory - self.position.coords);
+                    a_des = a + c.velocity_gain_1_s * (self.vel_target + pull - self.velocity);
                 }
                 if !timed_out {
                     yaw_rate_des = match sp.yaw {
@@ -126,6 +138,16 @@ impl Vehicle {
         let yr = yaw_rate_des.clamp(-max_rate, max_rate);
         self.yaw_rate += (yr - self.yaw_rate) * alpha;
         self.yaw = wrap_pi(self.yaw + self.yaw_rate * dt);
+    }
+}
+
+/// Which Guided sub-mode a setpoint puts ArduCopter in: position, velocity (with or without
+/// acceleration feed-forward) or acceleration only.
+fn kind(sp: &Setpoint) -> u8 {
+    match (sp.position_m.is_some(), sp.velocity_m_s.is_some()) {
+        (true, _) => 0,
+        (false, true) => 1,
+        (false, false) => 2,
     }
 }
 
@@ -193,5 +215,38 @@ mod tests {
         assert!(v.velocity.y > 0.5, "{:?}", v.velocity);
         // Tilt follows acceleration: rolled right.
         assert!(v.pose().attitude.euler_angles().0 > 0.05);
+    }
+
+    #[test]
+    fn with_position_memory_a_braked_push_is_pulled_back_toward_the_stale_target() {
+        // Push east 0.3 s at 10 m/s^2, then velocity 0 for 3 s: the furthest point and where
+        // the vehicle ends, without and with ArduCopter's position memory.
+        let run = |gain: f64| {
+            let cfg = VehicleConfig {
+                velocity_position_gain_1_s: gain,
+                ..Config::default_config().vehicle
+            };
+            let mut v = Vehicle::new(cfg, Point3::new(0.0, 0.0, -1.5), 0.0);
+            let dt = 0.005;
+            let mut furthest: f64 = 0.0;
+            for i in 0..660 {
+                let t = i as f64 * dt;
+                let sp = if t < 0.3 {
+                    Setpoint::acceleration(t, SetpointFrame::LocalNed, Vector3::new(0.0, 10.0, 0.0), Yaw::Rate(0.0))
+                } else {
+                    Setpoint::hover(t)
+                };
+                v.set_setpoint(sp, t);
+                v.step(t, dt);
+                furthest = furthest.max(v.position.y);
+            }
+            (furthest, v.position.y)
+        };
+        let (far0, end0) = run(0.0);
+        let (far1, end1) = run(1.0);
+        // Without memory only the lag's own overshoot brings it back a little; with memory the
+        // target set when the brake began (near where the push ended) pulls it most of the way.
+        assert!(far0 - end0 < 0.15, "no memory: stays near where it got to ({far0:.2} -> {end0:.2})");
+        assert!(far1 - end1 > (far0 - end0) + 0.3, "memory: pulled back ({far1:.2} -> {end1:.2})");
     }
 }
