@@ -153,7 +153,10 @@ impl Navigator {
                         };
                         continue;
                     }
-                    return Setpoint::hover(now);
+                    // Stop where the vehicle is: a position target that follows it, not a zero
+                    // velocity, so ArduCopter drops the position its velocity control has been
+                    // integrating (a stale one, after a dodge, pulls the vehicle across).
+                    return Setpoint::position(now, SetpointFrame::LocalNed, state.position_ned_m.coords, hold_yaw);
                 }
                 Phase::Explore { since } => {
                     if now - since >= c.explore_duration_s {
@@ -510,5 +513,24 @@ mod tests {
         let sp = nav.step(0.0, &s, None);
         assert_eq!(nav.phase(), Phase::Done);
         assert_eq!(sp.velocity_m_s, Some(Vector3::zeros()));
+    }
+
+    #[test]
+    fn settling_after_an_interrupt_holds_the_present_position_not_a_zero_velocity() {
+        let cfg = Config::default_config().navigator;
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        nav.interrupt(0.0);
+        let mut s = state(0.0, 0.0);
+        s.position_ned_m = Point3::new(2.0, 0.7, -1.4);
+        s.velocity_ned_m_s = Vector3::new(0.0, 1.5, 0.0);
+        let sp = nav.step(0.05, &s, None);
+        assert!(matches!(nav.phase(), Phase::Settle { .. }));
+        assert_eq!(sp.position_m, Some(s.position_ned_m.coords), "{sp:?}");
+        assert_eq!(sp.frame, SetpointFrame::LocalNed);
+        assert!(sp.velocity_m_s.is_none() && sp.accel_m_s2.is_none());
+        // The target follows the vehicle while it slows.
+        s.position_ned_m.y += 0.07;
+        let sp = nav.step(0.1, &s, None);
+        assert_eq!(sp.position_m, Some(s.position_ned_m.coords));
     }
 }
