@@ -174,6 +174,22 @@ impl DodgePlanner {
 mod tests {
     use super::*;
 
+    /// At rest, facing north, far from any fence.
+    fn hovering_north_in_open_space() -> (VehicleState, Geofence) {
+        use nalgebra::UnitQuaternion;
+        let state = VehicleState {
+            t: 0.0,
+            position_ned_m: Point3::new(5.0, 0.0, -1.5),
+            velocity_ned_m_s: Vector3::zeros(),
+            attitude: UnitQuaternion::identity(),
+        };
+        let fence = Geofence {
+            min: Point3::new(-10.0, -10.0, -10.0),
+            max: Point3::new(10.0, 10.0, 10.0),
+        };
+        (state, fence)
+    }
+
     #[test]
     fn dodges_across_the_motion_and_away_from_the_obstacle() {
         // Obstacle right of centre moving left: dodge vertically (across its motion).
@@ -189,18 +205,8 @@ mod tests {
     #[test]
     fn keeps_out_of_image_directions_full_of_near_things() {
         use crate::config::Config;
-        use nalgebra::{Point3, UnitQuaternion};
         let planner = DodgePlanner::new(Config::default_config().dodge);
-        let state = VehicleState {
-            t: 0.0,
-            position_ned_m: Point3::new(5.0, 0.0, -1.5),
-            velocity_ned_m_s: Vector3::zeros(),
-            attitude: UnitQuaternion::identity(),
-        };
-        let fence = Geofence {
-            min: Point3::new(-10.0, -10.0, -10.0),
-            max: Point3::new(10.0, 10.0, 10.0),
-        };
+        let (state, fence) = hovering_north_in_open_space();
         let right = Vector2::new(1.0, 0.0);
         let motion = Vector2::new(0.0, 1.0);
         // Nothing known: straight to the right of the image, east for a north-facing camera.
@@ -218,19 +224,9 @@ mod tests {
     #[test]
     fn a_threat_seen_while_the_manoeuvre_runs_does_not_push_again() {
         use crate::config::Config;
-        use nalgebra::{Point3, UnitQuaternion};
         let cfg = Config::default_config().dodge;
         let mut planner = DodgePlanner::new(cfg.clone());
-        let state = VehicleState {
-            t: 0.0,
-            position_ned_m: Point3::new(5.0, 0.0, -1.5),
-            velocity_ned_m_s: Vector3::zeros(),
-            attitude: UnitQuaternion::identity(),
-        };
-        let fence = Geofence {
-            min: Point3::new(-10.0, -10.0, -10.0),
-            max: Point3::new(10.0, 10.0, 10.0),
-        };
+        let (state, fence) = hovering_north_in_open_space();
         let threat = |t: f64, x: f64| Threat {
             t,
             centre: Vector2::new(x, 0.0),

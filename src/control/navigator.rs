@@ -37,12 +37,11 @@ pub enum Phase {
     Turn {
         since: f64,
     },
+    /// Ends once the vehicle has covered `distance_m` from `start_ned` along its heading (a
+    /// lagging vehicle takes longer than the nominal time at the forward speed), or after
+    /// twice that time plus a second.
     Forward {
         since: f64,
-        /// Nominal time at the forward speed; the leg ends once the vehicle has covered
-        /// `distance_m` from `start_ned` along its heading (a lagging vehicle takes longer),
-        /// or after twice this plus a second.
-        duration_s: f64,
         distance_m: f64,
         start_ned: [f64; 3],
     },
@@ -124,7 +123,7 @@ impl Navigator {
     fn wants_percept(&self, t: f64) -> bool {
         match self.phase {
             Phase::Explore { since } if self.explore => t >= since + 0.5 * self.cfg.explore_duration_s,
-            Phase::Forward { since, duration_s, .. } if !self.explore => t >= since + 0.5 * duration_s,
+            Phase::Forward { since, distance_m, .. } if !self.explore => t >= since + 0.5 * distance_m / self.cfg.forward_speed_m_s,
             _ => false,
         }
     }
@@ -195,12 +194,10 @@ impl Navigator {
                             _ => {
                                 self.rechecked = false;
                                 let distance_m = self.forward_distance_m();
-                                let duration_s = distance_m / c.forward_speed_m_s;
                                 tracing::debug!(t = now, y = state.position_ned_m.y, h = state.altitude_m(), distance_m, yaw_deg = state.yaw().to_degrees(), v = ?state.velocity_ned_m_s, "forward");
                                 let p = state.position_ned_m;
                                 Phase::Forward {
                                     since: now,
-                                    duration_s,
                                     distance_m,
                                     start_ned: [p.x, p.y, p.z],
                                 }
@@ -213,7 +210,6 @@ impl Navigator {
                 }
                 Phase::Forward {
                     since,
-                    duration_s,
                     distance_m,
                     start_ned,
                 } => {
@@ -221,7 +217,8 @@ impl Navigator {
                     let covered = (state.position_ned_m.coords - Vector3::from(start_ned)).dot(&heading);
                     // What the vehicle still coasts once it is told to stop.
                     let coast = state.velocity_ned_m_s.dot(&heading).max(0.0) * c.forward_coast_s;
-                    if covered + coast >= distance_m || now - since >= 2.0 * duration_s + 1.0 {
+                    let timeout_s = 2.0 * distance_m / c.forward_speed_m_s + 1.0;
+                    if covered + coast >= distance_m || now - since >= timeout_s {
                         self.iterations += 1;
                         self.phase = Phase::Settle { since: now };
                         continue;
@@ -444,12 +441,10 @@ mod tests {
             nav.step(t, &state(t, 0.0), Some(&free_at(t, 0.0, 0.0)));
             t += 0.02;
         }
-        let Phase::Forward {
-            duration_s, distance_m, ..
-        } = nav.phase()
-        else {
+        let Phase::Forward { distance_m, .. } = nav.phase() else {
             panic!("reaches forward");
         };
+        let duration_s = distance_m / cfg.forward_speed_m_s;
         // A vehicle that lags (here: has not moved at all) is still commanded forward after the
         // nominal time.
         let late = t + duration_s + 0.1;

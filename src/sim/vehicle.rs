@@ -20,13 +20,12 @@ pub struct Vehicle {
     accel_cmd: Vector3<f64>,
     pub yaw: f64,
     pub yaw_rate: f64,
-    /// Velocity target integrated from acceleration-only setpoints.
+    /// The autopilot's velocity target under velocity or acceleration setpoints, from the
+    /// vehicle's velocity when the setpoint kind last changed: integrated from acceleration-only
+    /// setpoints, acceleration-limited toward velocity ones.
     vel_target: Vector3<f64>,
-    /// ArduCopter's position memory under velocity / acceleration targets: the position its
-    /// velocity target integrates to, and that velocity target (acceleration-limited from the
-    /// vehicle's velocity when the setpoint kind last changed).
+    /// ArduCopter's position memory: the position `vel_target` integrates to.
     pos_memory: Vector3<f64>,
-    vel_memory: Vector3<f64>,
     setpoint: Option<Setpoint>,
     setpoint_received: f64,
 }
@@ -43,7 +42,6 @@ impl Vehicle {
             yaw_rate: 0.0,
             vel_target: Vector3::zeros(),
             pos_memory: position.coords,
-            vel_memory: Vector3::zeros(),
             setpoint: None,
             setpoint_received: 0.0,
         }
@@ -70,7 +68,6 @@ impl Vehicle {
         if self.setpoint.is_none_or(|p| kind(&p) != kind(&sp)) {
             self.vel_target = self.velocity;
             self.pos_memory = self.position.coords;
-            self.vel_memory = self.velocity;
         }
         self.setpoint = Some(sp);
         self.setpoint_received = now;
@@ -107,9 +104,8 @@ impl Vehicle {
                     a_des = c.velocity_gain_1_s * (v_des - self.velocity) + sp.accel_m_s2.unwrap_or_default();
                 } else if let Some(v) = sp.velocity_m_s {
                     let v = limit(v, c.max_speed_m_s);
-                    let dv = limit(v - self.vel_memory, c.max_accel_m_s2 * dt);
-                    self.vel_memory += dv;
-                    self.pos_memory += self.vel_memory * dt;
+                    self.vel_target += limit(v - self.vel_target, c.max_accel_m_s2 * dt);
+                    self.pos_memory += self.vel_target * dt;
                     let pull = c.velocity_position_gain_1_s * (self.pos_memory - self.position.coords);
                     a_des = c.velocity_gain_1_s * (v + pull - self.velocity) + sp.accel_m_s2.unwrap_or_default();
                 } else if let Some(a) = sp.accel_m_s2 {
@@ -141,13 +137,20 @@ impl Vehicle {
     }
 }
 
-/// Which Guided sub-mode a setpoint puts ArduCopter in: position, velocity (with or without
-/// acceleration feed-forward) or acceleration only.
-fn kind(sp: &Setpoint) -> u8 {
+/// The Guided sub-mode a setpoint puts ArduCopter in.
+#[derive(PartialEq)]
+enum Kind {
+    Position,
+    /// Velocity, with or without acceleration feed-forward.
+    Velocity,
+    Acceleration,
+}
+
+fn kind(sp: &Setpoint) -> Kind {
     match (sp.position_m.is_some(), sp.velocity_m_s.is_some()) {
-        (true, _) => 0,
-        (false, true) => 1,
-        (false, false) => 2,
+        (true, _) => Kind::Position,
+        (false, true) => Kind::Velocity,
+        (false, false) => Kind::Acceleration,
     }
 }
 
