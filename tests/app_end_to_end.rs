@@ -14,7 +14,21 @@ use std::net::UdpSocket;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::{Duration, Instant};
+
+/// These tests fly in real time. `sitl` renders the scene for every frame and must fly a course
+/// without touching the tree, so it runs alone; the `fly` runs (cheap video frames) share the
+/// machine with each other.
+static REAL_TIME: RwLock<()> = RwLock::new(());
+
+fn alone() -> RwLockWriteGuard<'static, ()> {
+    REAL_TIME.write().unwrap_or_else(|e| e.into_inner())
+}
+
+fn shared() -> RwLockReadGuard<'static, ()> {
+    REAL_TIME.read().unwrap_or_else(|e| e.into_inner())
+}
 
 const BIN: &str = env!("CARGO_BIN_EXE_minnav");
 
@@ -98,6 +112,7 @@ fn video(dir: &Path, frames: usize) -> PathBuf {
 
 #[test]
 fn sitl_against_the_double_flies_past_a_tree_to_success() {
+    let _alone = alone();
     let dir = tmp("sitl");
     let scenario = dir.join("short-tree.toml");
     std::fs::write(
@@ -259,6 +274,7 @@ fn fly_with_video(name: &str, frames: usize, loop_video: bool, fly_s: f64, fault
 }
 
 fn fly_with_video_args(name: &str, frames: usize, loop_video: bool, fly_s: f64, faults: &[&str], extra: &[String]) -> (String, String) {
+    let _shared = shared();
     let dir = tmp(name);
     let cfg = test_config(&dir);
     let vid = video(&dir, frames);
