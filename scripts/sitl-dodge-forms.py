@@ -11,7 +11,7 @@ With --connection tcp:HOST:PORT it uses an autopilot that is already running ins
 model with SITL). Otherwise it starts the SITL binary you built with ArduPilot's own instructions (never builds it), with
 the parameter file of the tree it was built in (or ARDUCOPTER_DEFAULTS), on TCP 5760 + 10 *
 SITL_INSTANCE; takes off to 1.5 m in GUIDED; then, per trial, hovers, commands a dodge east or
-west (alternating) in one form for the push time, commands velocity 0, and logs
+west (or, with --axis up, up or down; alternating) in one form for the push time, commands velocity 0, and logs
 LOCAL_POSITION_NED (50 Hz, vehicle time). Each form is what a 10 m/s^2, 0.3 s push means in it:
 
   accel     acceleration-only target 10 m/s^2 (type_mask 1087, as minnav sends it), then velocity 0
@@ -140,8 +140,11 @@ def interp(track, t):
     return track[-1][1] if track else float("nan")
 
 
-def trial(veh, form, sign):
+def trial(veh, form, sign, axis):
     mk = masks()[form]
+    # NED vector of a component along the dodge axis, and where that axis is in a track sample.
+    along = (lambda x: (0, x, 0)) if axis == "east" else (lambda x: (0, 0, -x))
+    index, flip = (2, 1) if axis == "east" else (3, -1)
     # Settle in hover for 3 s.
     end = time.time() + 3.0
     while time.time() < end:
@@ -157,27 +160,27 @@ def trial(veh, form, sign):
         age = time.time() - wall0
         if age < push:
             if form == "accel":
-                veh.target(mk, a=(0, sign * ACCEL, 0))
+                veh.target(mk, a=along(sign * ACCEL))
             elif form == "velaccel":
-                veh.target(mk, v=(0, sign * min(ACCEL * age, VMAX), 0), a=(0, sign * ACCEL, 0))
+                veh.target(mk, v=along(sign * min(ACCEL * age, VMAX)), a=along(sign * ACCEL))
             elif form in ("velstep", "velhold"):
-                veh.target(mk, v=(0, sign * VMAX, 0))
+                veh.target(mk, v=along(sign * VMAX))
             elif form == "position" and not sent_position:
-                veh.target(mk, frame=mavutil.mavlink.MAV_FRAME_BODY_OFFSET_NED, p=(0, sign * 0.7, 0))
+                veh.target(mk, frame=mavutil.mavlink.MAV_FRAME_BODY_OFFSET_NED, p=along(sign * 0.7))
                 sent_position = True
         elif form != "position":
             veh.hover()
         for s in veh.pump(0.02):
             if t_start is None:
                 t_start = s[0]
-            track.append((s[0] - t_start, sign * (s[2] - start[2]), sign * s[5]))
+            track.append((s[0] - t_start, flip * sign * (s[index] - start[index]), flip * sign * s[index + 3]))
     if form == "position":
         veh.hover()
     disp = [(t, d) for t, d, _ in track]
     reach = next((t for t, d in disp if d >= 0.2), float("nan"))
     return {
         "form": form,
-        "direction": "east" if sign > 0 else "west",
+        "direction": {("east", 1): "east", ("east", -1): "west", ("up", 1): "up", ("up", -1): "down"}[(axis, sign)],
         "displacement_m": {f"{h}": interp(disp, h) for h in HORIZONS},
         "peak_speed_m_s": max((v for _, _, v in track), default=float("nan")),
         "time_to_0.2_m_s": reach,
@@ -188,10 +191,16 @@ def main():
     a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     a.add_argument("--repeats", type=int, default=2, help="trials per form and direction (default 2)")
     a.add_argument("--json", help="write the summary here too")
+    a.add_argument("--axis", choices=["east", "up"], default="east", help="dodge east/west (default) or up/down")
+    a.add_argument("--forms", default=",".join(FORMS), help=f"comma-separated forms to try (default {','.join(FORMS)})")
     a.add_argument("--connection", help="tcp:HOST:PORT of an autopilot already running; SITL is not started")
     args = a.parse_args()
     if args.repeats < 1:
         a.error("--repeats must be at least 1")
+    forms = args.forms.split(",")
+    unknown = [f for f in forms if f not in FORMS]
+    if unknown:
+        a.error(f"unknown form(s) {','.join(unknown)}; choose from {','.join(FORMS)}")
     sitl = None
     if args.connection:
         if not args.connection.startswith("tcp:"):
@@ -232,9 +241,9 @@ def main():
         results = []
         sign = 1
         for _ in range(args.repeats):
-            for form in FORMS:
+            for form in forms:
                 for _ in range(2):
-                    r = trial(veh, form, sign)
+                    r = trial(veh, form, sign, args.axis)
                     sign = -sign
                     d = r["displacement_m"]
                     print(
@@ -245,7 +254,7 @@ def main():
                     )
                     results.append(r)
         summary = {}
-        for form in FORMS:
+        for form in forms:
             rs = [r for r in results if r["form"] == form]
             mean = lambda xs: sum(xs) / len(xs)
             summary[form] = {

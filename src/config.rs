@@ -52,6 +52,8 @@ pub struct VehicleConfig {
     pub collision_radius_m: f64,
     pub max_speed_m_s: f64,
     pub max_accel_m_s2: f64,
+    /// Vertical acceleration limit (ArduCopter Guided: WPNAV_ACCEL_Z, at most 5 m/s^2).
+    pub max_accel_z_m_s2: f64,
     pub max_jerk_m_s3: f64,
     /// First-order lag between commanded and achieved acceleration.
     pub response_time_constant_s: f64,
@@ -214,6 +216,9 @@ pub struct NavigatorConfig {
 #[serde(deny_unknown_fields)]
 pub struct DodgeConfig {
     pub accel_m_s2: f64,
+    /// What the autopilot allows vertically (ArduCopter WPNAV_ACCEL_Z): the planner weighs
+    /// directions by the displacement the vehicle can make in them.
+    pub vertical_accel_m_s2: f64,
     pub duration_s: f64,
     /// After the push, brake to zero velocity for this long before navigation resumes.
     pub brake_s: f64,
@@ -425,6 +430,7 @@ impl Config {
         range("vehicle.collision_radius_m", v.collision_radius_m, 0.01, 2.0)?;
         pos("vehicle.max_speed_m_s", v.max_speed_m_s)?;
         pos("vehicle.max_accel_m_s2", v.max_accel_m_s2)?;
+        pos("vehicle.max_accel_z_m_s2", v.max_accel_z_m_s2)?;
         pos("vehicle.max_jerk_m_s3", v.max_jerk_m_s3)?;
         pos("vehicle.response_time_constant_s", v.response_time_constant_s)?;
         pos("vehicle.position_gain_1_s", v.position_gain_1_s)?;
@@ -523,6 +529,7 @@ impl Config {
         }
         let dg = &self.dodge;
         pos("dodge.accel_m_s2", dg.accel_m_s2)?;
+        pos("dodge.vertical_accel_m_s2", dg.vertical_accel_m_s2)?;
         pos("dodge.duration_s", dg.duration_s)?;
         nonneg("dodge.brake_s", dg.brake_s)?;
         nonneg("dodge.boundary_margin_m", dg.boundary_margin_m)?;

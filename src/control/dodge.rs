@@ -5,6 +5,7 @@
 use super::setpoint::{Setpoint, SetpointFrame, Yaw};
 use super::{Geofence, VehicleState};
 use crate::config::DodgeConfig;
+use crate::geometry::heading_to_ned;
 use crate::perception::detector::Threat;
 use crate::perception::free_space::{sector_of, SECTORS};
 use nalgebra::{Point3, Vector2, Vector3};
@@ -56,9 +57,11 @@ impl DodgePlanner {
         self.active
     }
 
-    /// Turn an image-plane direction into NED for the current attitude; if the manoeuvre would
-    /// end too near the geofence, the nearest rotation of it (45, 90, ... degrees in the image
-    /// plane) that does not. Reversing, toward the obstacle's side, comes last.
+    /// Turn an image-plane direction into NED for the current attitude, less any backward part.
+    /// Candidates are its rotations by 45, 90, ... degrees in the image plane; those on the side
+    /// away from the obstacle come first, the ones the autopilot pushes hardest in (horizontal
+    /// before vertical) leading. The first whose image sector is open and whose manoeuvre ends
+    /// inside the geofence margin wins. Reversing, toward the obstacle's side, comes last.
     pub fn plan_ned(
         &self,
         dir_img: Vector2<f64>,
@@ -89,12 +92,41 @@ impl DodgePlanner {
                 }
             })
             .collect();
-        let candidates: Vec<Vector3<f64>> = dirs.iter().map(|d| (rot * Vector3::new(d.x, d.y, 0.0)).normalize()).collect();
+        // The camera sees only ahead: no part of a dodge goes backward (a braking vehicle pitches
+        // up, and its camera's plane leans back).
+        let ahead = heading_to_ned(&Vector3::x(), state.yaw());
+        let in_view = |v: Vector3<f64>| {
+            let w = v - ahead * v.dot(&ahead).min(0.0);
+            if w.norm() > 1e-6 {
+                w.normalize()
+            } else {
+                v
+            }
+        };
+        let candidates: Vec<Vector3<f64>> = dirs.iter().map(|d| in_view(rot * Vector3::new(d.x, d.y, 0.0))).collect();
         // Directions whose part of the image is full of near (static) things come last.
         let open: Vec<bool> = dirs
             .iter()
             .map(|d| blocked.is_none_or(|b| b[sector_of(d.x, d.y)] <= self.cfg.max_blocked_fraction))
             .collect();
+        // On the side away from the obstacle (within 90 degrees of the preferred direction),
+        // the direction the autopilot pushes hardest in comes first: a thrown object comes from
+        // ahead, any move across the line of sight leaves its path, and the largest push leaves
+        // it soonest (a vertical push gets less). Ties go by agreement with the preferred
+        // direction; the rest keep their order.
+        let preferred = candidates[0];
+        let key = |v: &Vector3<f64>| {
+            let agree = v.dot(&preferred);
+            if agree > -1e-6 {
+                -(self.push_accel(v).norm() + 1e-3 * agree)
+            } else {
+                0.0
+            }
+        };
+        let mut order: Vec<usize> = (0..candidates.len()).collect();
+        order.sort_by(|&a, &b| key(&candidates[a]).total_cmp(&key(&candidates[b])));
+        let candidates: Vec<Vector3<f64>> = order.iter().map(|&i| candidates[i]).collect();
+        let open: Vec<bool> = order.iter().map(|&i| open[i]).collect();
         self.choose(&candidates, &open, state, fence)
     }
 
@@ -102,10 +134,18 @@ impl DodgePlanner {
     /// carries the vehicle while it reacts and reverses, and where the push then ends.
     pub fn sweep(&self, state: &VehicleState, direction: &Vector3<f64>) -> (Point3<f64>, Point3<f64>) {
         // Push at constant acceleration, then brake roughly linearly to rest.
-        let reach = 0.5 * self.cfg.accel_m_s2 * self.cfg.duration_s * (self.cfg.duration_s + self.cfg.brake_s);
+        let reach = 0.5 * self.cfg.duration_s * (self.cfg.duration_s + self.cfg.brake_s);
         let speed = state.velocity_ned_m_s.norm();
         let carried = state.position_ned_m + state.velocity_ned_m_s * (self.cfg.reaction_s + speed / (2.0 * self.cfg.accel_m_s2));
-        (carried, carried + direction * reach)
+        (carried, carried + self.push_accel(direction) * reach)
+    }
+
+    /// The acceleration a push in `direction` (NED unit vector) gets from the autopilot: its
+    /// vertical part is capped at `vertical_accel_m_s2`.
+    fn push_accel(&self, direction: &Vector3<f64>) -> Vector3<f64> {
+        let mut a = direction * self.cfg.accel_m_s2;
+        a.z = a.z.clamp(-self.cfg.vertical_accel_m_s2, self.cfg.vertical_accel_m_s2);
+        a
     }
 
     /// The first of `candidates` (in preference order, NED unit vectors) marked `open` whose
@@ -219,6 +259,36 @@ mod tests {
         assert!(d.y > 0.5 && d.y < 0.8 && d.z.abs() > 0.5, "45 degrees off: {d:?}");
         let d2 = planner.plan_ned(right, &motion, &state, &fence, Some(&[0.9; SECTORS]));
         assert!(d2.y > 0.99, "all blocked: the preferred direction after all: {d2:?}");
+    }
+
+    #[test]
+    fn a_vertical_push_gives_way_to_a_sideways_one_and_none_goes_backward() {
+        use crate::config::Config;
+        use nalgebra::UnitQuaternion;
+        let cfg = Config::default_config().dodge;
+        let (mut state, fence) = hovering_north_in_open_space();
+        let up = Vector2::new(0.0, -1.0);
+        let motion = Vector2::new(-1.0, 0.0);
+        // An autopilot as quick vertically as sideways: straight up.
+        let same = DodgePlanner::new(DodgeConfig {
+            vertical_accel_m_s2: cfg.accel_m_s2,
+            ..cfg.clone()
+        });
+        let d = same.plan_ned(up, &motion, &state, &fence, None);
+        assert!(d.z < -0.99, "{d:?}");
+        // Half as quick vertically: sideways (a quarter turn, still not toward the obstacle),
+        // with the autopilot's whole push.
+        let planner = DodgePlanner::new(cfg.clone());
+        let d = planner.plan_ned(up, &motion, &state, &fence, None);
+        assert!(d.z.abs() < 1e-9 && d.y.abs() > 0.99, "{d:?}");
+        assert!((planner.push_accel(&d).norm() - cfg.accel_m_s2).abs() < 1e-9);
+        assert!(planner.push_accel(&-Vector3::z()).norm() < cfg.accel_m_s2);
+        // Pitched nose-up 15 degrees (braking): the camera's up leans back, the push does not.
+        state.attitude = UnitQuaternion::from_euler_angles(0.0, 15f64.to_radians(), 0.0);
+        let tilted_up = (state.pose().rot_world_from_camera() * Vector3::new(0.0, -1.0, 0.0)).x;
+        assert!(tilted_up < -0.2, "the camera's up leans back: {tilted_up}");
+        let d = same.plan_ned(up, &motion, &state, &fence, None);
+        assert!(d.x.abs() < 1e-9 && d.z < -0.99, "{d:?}");
     }
 
     #[test]

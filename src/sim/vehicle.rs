@@ -123,7 +123,8 @@ impl Vehicle {
             }
             None => a_des = c.velocity_gain_1_s * (-self.velocity),
         }
-        let a_des = limit(a_des, c.max_accel_m_s2);
+        let mut a_des = limit(a_des, c.max_accel_m_s2);
+        a_des.z = a_des.z.clamp(-c.max_accel_z_m_s2, c.max_accel_z_m_s2);
         let da = limit(a_des - self.accel_cmd, c.max_jerk_m_s3 * dt);
         self.accel_cmd += da;
         let alpha = (dt / c.response_time_constant_s).min(1.0);
