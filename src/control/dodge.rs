@@ -278,6 +278,10 @@ mod tests {
         assert!(d.z < -0.99, "{d:?}");
         // Half as quick vertically: sideways (a quarter turn, still not toward the obstacle),
         // with the autopilot's whole push.
+        let cfg = DodgeConfig {
+            vertical_accel_m_s2: 0.5 * cfg.accel_m_s2,
+            ..cfg
+        };
         let planner = DodgePlanner::new(cfg.clone());
         let d = planner.plan_ned(up, &motion, &state, &fence, None);
         assert!(d.z.abs() < 1e-9 && d.y.abs() > 0.99, "{d:?}");

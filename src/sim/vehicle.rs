@@ -174,6 +174,31 @@ mod tests {
     }
 
     #[test]
+    fn vertical_acceleration_has_its_own_limit() {
+        // Half a second of a 10 m/s^2 acceleration target east, then up, with a 2 m/s^2 vertical
+        // limit (ArduCopter's WPNAV_ACCEL_Z): the climb stops at that limit, the sideways
+        // move does not.
+        let cfg = VehicleConfig {
+            max_accel_z_m_s2: 2.0,
+            ..Config::default_config().vehicle
+        };
+        let speed_after = |a: Vector3<f64>| {
+            let mut v = Vehicle::new(cfg.clone(), Point3::new(0.0, 0.0, -1.5), 0.0);
+            let dt = 0.005;
+            for i in 0..100 {
+                let t = i as f64 * dt;
+                v.set_setpoint(Setpoint::acceleration(t, SetpointFrame::LocalNed, a, Yaw::Rate(0.0)), t);
+                v.step(t, dt);
+            }
+            v.velocity
+        };
+        let up = speed_after(Vector3::new(0.0, 0.0, -10.0));
+        assert!(up.z < 0.0 && -up.z <= 2.0 * 0.5 + 1e-9, "{up:?}");
+        let east = speed_after(Vector3::new(0.0, 10.0, 0.0));
+        assert!(east.y > 2.0 * -up.z, "{east:?} {up:?}");
+    }
+
+    #[test]
     fn velocity_setpoint_is_tracked_within_limits() {
         let mut v = vehicle();
         v.set_setpoint(
