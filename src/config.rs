@@ -52,7 +52,9 @@ pub struct VehicleConfig {
     pub collision_radius_m: f64,
     pub max_speed_m_s: f64,
     pub max_accel_m_s2: f64,
-    /// Vertical acceleration limit (ArduCopter Guided: WPNAV_ACCEL_Z, at most 5 m/s^2).
+    /// Vertical acceleration limit. ArduCopter Guided: 1 m/s^2 with its default WPNAV_ACCEL_Z
+    /// and PSC_JERK_Z; with config/arducopter-dodge.parm SITL climbs as quickly as it moves
+    /// sideways (docs/ONBOARD.md), so the default equals `max_accel_m_s2`.
     pub max_accel_z_m_s2: f64,
     pub max_jerk_m_s3: f64,
     /// First-order lag between commanded and achieved acceleration.
@@ -216,8 +218,8 @@ pub struct NavigatorConfig {
 #[serde(deny_unknown_fields)]
 pub struct DodgeConfig {
     pub accel_m_s2: f64,
-    /// What the autopilot allows vertically (ArduCopter WPNAV_ACCEL_Z): the planner weighs
-    /// directions by the displacement the vehicle can make in them.
+    /// The push the autopilot allows vertically (see `vehicle.max_accel_z_m_s2`): the planner
+    /// ranks the directions away from the obstacle by the push the autopilot gives in them.
     pub vertical_accel_m_s2: f64,
     pub duration_s: f64,
     /// After the push, brake to zero velocity for this long before navigation resumes.

@@ -123,10 +123,9 @@ impl DodgePlanner {
                 0.0
             }
         };
-        let mut order: Vec<usize> = (0..candidates.len()).collect();
-        order.sort_by(|&a, &b| key(&candidates[a]).total_cmp(&key(&candidates[b])));
-        let candidates: Vec<Vector3<f64>> = order.iter().map(|&i| candidates[i]).collect();
-        let open: Vec<bool> = order.iter().map(|&i| open[i]).collect();
+        let mut ranked: Vec<(Vector3<f64>, bool)> = candidates.iter().copied().zip(open).collect();
+        ranked.sort_by(|a, b| key(&a.0).total_cmp(&key(&b.0)));
+        let (candidates, open): (Vec<_>, Vec<_>) = ranked.into_iter().unzip();
         self.choose(&candidates, &open, state, fence)
     }
 
