@@ -1,10 +1,15 @@
 //! The metric-depth reference (the paper's MorphEyes): potential-field obstacle avoidance in a
-//! receding horizon toward the nearest free space, on ground-truth depth. Each frame it checks
-//! candidate directions for a swept sphere of `safety_radius_m`, picks the one that is both
-//! open and close to the goal direction, adds repulsion from points nearer than
-//! `repulsion_distance_m`, and flies it. Moving objects are found by comparing the depth with
-//! the previous frame moved by the known ego-motion; one on a collision course triggers the
-//! same dodge manoeuvre MinNav uses, aimed away from the closest approach.
+//! receding horizon toward the nearest free space, on ground-truth depth.
+//!
+//! Each frame adds the static points it sees to a short-term map. The map is projected onto
+//! the plane across the goal direction as a *tunnel map*: for each cell, how far along the goal
+//! direction a sphere of `safety_radius_m` centred there flies before it meets a point. The
+//! planner slides sideways (and up or down) toward the nearest open tunnel, one free for the
+//! horizon, preferring its middle, and flies forward as far as its own tunnel is free; a
+//! repulsion from the nearest point in view is added. Moving objects are found by comparing
+//! the depth with the previous frame moved by the known ego-motion; one on a collision course
+//! triggers the same dodge manoeuvre MinNav uses, aimed away from the closest approach and
+//! across the object's motion, in the direction that keeps clearest of the map.
 
 use crate::config::BaselineConfig;
 use crate::control::dodge::DodgePlanner;
@@ -14,8 +19,12 @@ use crate::sim::render::Frame;
 use nalgebra::{Point3, Vector3};
 use std::collections::HashMap;
 
-/// Pixel stride when turning a depth image into points.
+/// Pixel stride when turning a depth image into points for the map.
 const STRIDE: usize = 3;
+
+/// ... and for finding moving objects: every pixel, since a ball a few metres away covers only
+/// a few strided samples in the 160 x 120 perception image.
+const MOTION_STRIDE: usize = 1;
 
 /// Short-term memory of the static points seen, one per voxel of this size: the camera sees 80
 /// degrees, so what the vehicle passes or flies beside has left the image but is still there.
@@ -96,13 +105,13 @@ impl DepthPlanner {
         }
     }
 
-    /// World points seen in a depth frame (strided).
-    fn points(frame: &Frame) -> Vec<Point3<f64>> {
+    /// World points seen in a depth frame, every `stride`-th pixel in both directions.
+    fn points(frame: &Frame, stride: usize) -> Vec<Point3<f64>> {
         let k = &frame.intrinsics;
         let rot = frame.pose.rot_world_from_camera();
         let mut out = Vec::new();
-        for r in (STRIDE / 2..k.height).step_by(STRIDE) {
-            for c in (STRIDE / 2..k.width).step_by(STRIDE) {
+        for r in (stride / 2..k.height).step_by(stride) {
+            for c in (stride / 2..k.width).step_by(stride) {
                 let z = frame.depth[r * k.width + c] as f64;
                 if !z.is_finite() {
                     continue;
@@ -146,16 +155,18 @@ impl DepthPlanner {
                 *m = true;
             }
         }
+        tracing::trace!(t = prev.t, n, "baseline moving points");
         let centroid = (n >= 3).then(|| Point3::from(sum / n as f64));
         (mask, centroid)
     }
 
     /// Plan from a new depth frame (delivered after the perception latency).
     pub fn observe(&mut self, now: f64, frame: Frame, state: &VehicleState, dodge: &mut DodgePlanner, fence: &Geofence) {
-        let pts = Self::points(&frame);
+        let pts = Self::points(&frame, STRIDE);
         let o = state.position_ned_m;
-        // Moving obstacles.
-        let (moving_mask, moving) = self.moving_points(&pts);
+        // Moving obstacles: found on every pixel, kept out of the map on the strided ones.
+        let (_, moving) = self.moving_points(&Self::points(&frame, MOTION_STRIDE));
+        let (moving_mask, _) = self.moving_points(&pts);
         self.memory
             .update(&frame, &pts, &moving_mask, &o, self.cfg.memory_s, self.cfg.horizon_m + 1.0);
         let map: Vec<Point3<f64>> = self.memory.points().copied().collect();
@@ -190,18 +201,31 @@ impl DepthPlanner {
                     // Only across the obstacle's motion.
                     let e1 = (dir - vel_at * (dir.dot(&vel_at) / vel_at.norm_squared().max(1e-9))).normalize();
                     let e2 = vel_at.cross(&e1).normalize();
-                    let h = std::f64::consts::FRAC_1_SQRT_2;
-                    let cands = [e1, (e1 + e2) * h, (e1 - e2) * h, e2, -e2, -e1];
-                    // Directions whose path keeps clear of the remembered static points first.
-                    let clear = |c: &Vector3<f64>| {
+                    // Twelve directions around the motion, nearest to straight away first.
+                    let cands: Vec<Vector3<f64>> = [0.0, 30.0, -30.0, 60.0, -60.0, 90.0, -90.0, 120.0, -120.0, 150.0, -150.0, 180.0]
+                        .iter()
+                        .map(|a: &f64| {
+                            let (s, c) = a.to_radians().sin_cos();
+                            e1 * c + e2 * s
+                        })
+                        .collect();
+                    // Directions whose push keeps clear of the remembered static points first.
+                    // (Where the present speed carries the vehicle is the same for all of
+                    // them, so only the push itself is compared.) Passing close beside an
+                    // obstacle, none may keep the full clearance: then those that keep the
+                    // most.
+                    let clearance = |c: &Vector3<f64>| {
                         let (carried, end) = dodge.sweep(state, c);
-                        let r = self.cfg.safety_radius_m + self.cfg.dodge_clearance_m;
                         map.iter()
-                            .all(|q| segment_distance(q, &o, &carried) > r && segment_distance(q, &carried, &end) > r)
+                            .map(|q| segment_distance(q, &carried, &end))
+                            .fold(f64::INFINITY, f64::min)
                     };
-                    let open: Vec<bool> = cands.iter().map(clear).collect();
+                    let clear: Vec<f64> = cands.iter().map(clearance).collect();
+                    let r = self.cfg.safety_radius_m + self.cfg.dodge_clearance_m;
+                    let best = clear.iter().copied().fold(0.0, f64::max);
+                    let open: Vec<bool> = clear.iter().map(|c| *c > r || *c >= best - 0.02).collect();
                     let d = dodge.choose(&cands, &open, state, fence);
-                    tracing::debug!(t = now, tca, miss = miss.norm(), "baseline dodge");
+                    tracing::debug!(t = now, tca, miss = miss.norm(), ?open, ?d, "baseline dodge");
                     dodge.start_ned(now, d);
                 }
             }
@@ -210,60 +234,42 @@ impl DepthPlanner {
             tracing::debug!(t = now, x = c.x, y = c.y, z = c.z, "baseline moving object");
         }
         self.prev_moving = moving.map(|c| (frame.t, c));
-        // Receding horizon: best open direction near the goal direction.
-        let h = self.cfg.horizon_m;
-        let rs = self.cfg.safety_radius_m;
-        let goal_dir = Vector3::new(self.goal.heading_rad.cos(), self.goal.heading_rad.sin(), 0.0);
-        let mut best: Option<(f64, Vector3<f64>, f64)> = None;
+        // Receding horizon: the nearest open tunnel along the goal direction.
         let c = &self.cfg;
-        // What the swept sphere can meet within the horizon, relative to the vehicle.
-        let reach = h.max(c.clearance_length_m) + rs;
-        let near: Vec<(Vector3<f64>, f64)> = map
-            .iter()
-            .map(|q| q - o)
-            .map(|r| (r, r.norm_squared()))
-            .filter(|(_, n2)| *n2 <= reach * reach)
-            .collect();
-        let steps = |span: f64| (span / c.search_step_deg).floor() as i32;
-        let (ny, np) = (steps(c.search_yaw_deg), steps(c.search_pitch_deg));
-        for iy in -ny..=ny {
-            for ip in -np..=np {
-                let yaw = (iy as f64 * c.search_step_deg).to_radians();
-                let pitch = (ip as f64 * c.search_step_deg).to_radians();
-                let hd = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), self.goal.heading_rad + yaw) * Vector3::x();
-                let d = Vector3::new(hd.x * pitch.cos(), hd.y * pitch.cos(), -pitch.sin());
-                let mut free = h;
-                let mut clearance = c.clearance_cap_m;
-                for (rel, n2) in &near {
-                    let s = rel.dot(&d);
-                    if s <= 0.0 || (s - rs > free && s > c.clearance_length_m) {
-                        continue;
-                    }
-                    let perp2 = (n2 - s * s).max(0.0);
-                    if s <= c.clearance_length_m {
-                        clearance = clearance.min(perp2.sqrt());
-                    }
-                    if perp2 < rs * rs {
-                        free = free.min((s - (rs * rs - perp2).sqrt()).max(0.0));
-                    }
-                }
-                // Stay in the altitude band the corridor leaves.
-                let end_alt = -(o.z + d.z * free.min(1.5));
-                let alt_pen = if !(0.6..=fence_height(fence) - 0.6).contains(&end_alt) {
-                    0.5
-                } else {
-                    0.0
-                };
-                let ang = d.dot(&goal_dir).clamp(-1.0, 1.0).acos();
-                let score = free / h + c.clearance_weight * clearance / c.clearance_cap_m - c.heading_cost_per_rad * ang - alt_pen;
-                if best.is_none_or(|b| score > b.0) {
-                    best = Some((score, d, free));
-                }
-            }
+        let goal_dir = Vector3::new(self.goal.heading_rad.cos(), self.goal.heading_rad.sin(), 0.0);
+        let across = Vector3::new(-goal_dir.y, goal_dir.x, 0.0);
+        let down = Vector3::z();
+        let tunnels = TunnelMap::build(
+            map.iter().map(|q| {
+                let r = q - o;
+                (r.dot(&goal_dir), r.dot(&across), r.z)
+            }),
+            c.safety_radius_m,
+            c.horizon_m,
+            c.tunnel_cell_m,
+            c.lateral_range_m,
+            |u, v| {
+                let p = o + across * u + down * v;
+                let alt = -p.z;
+                alt >= c.min_altitude_m && alt <= fence_height(fence) - c.min_altitude_m && side_margin(fence, &p) >= c.fence_margin_m
+            },
+        );
+        let remaining = self.goal.distance_m - self.goal.progress_m(&o);
+        let need = c.horizon_m.min(remaining.max(c.stop_distance_m + c.slow_distance_m));
+        let plan = tunnels.choose(need, c.lateral_free_m, c.clearance_weight, c.clearance_cap_m);
+        tracing::trace!(
+            t = now,
+            u = plan.offset.0,
+            v = plan.offset.1,
+            own_free = plan.own_free_m,
+            "baseline tunnel"
+        );
+        let forward = c.cruise_speed_m_s * ((plan.own_free_m - c.stop_distance_m) / c.slow_distance_m).clamp(-0.5, 1.0);
+        let mut lateral = (across * plan.offset.0 + down * plan.offset.1) * c.lateral_gain_per_s;
+        if lateral.norm() > c.lateral_speed_m_s {
+            lateral *= c.lateral_speed_m_s / lateral.norm();
         }
-        let (_, d, free) = best.expect("candidates");
-        let speed = self.cfg.cruise_speed_m_s * ((free - 0.2) / 1.0).clamp(0.15, 1.0);
-        let mut v = d * speed;
+        let mut v = goal_dir * forward + lateral;
         // Potential-field repulsion from the nearest point in view, if it is close. (Not from
         // remembered points: in a narrow gap the edge beside the vehicle would push it into the
         // other; the swept-sphere search above keeps it between them.)
@@ -279,8 +285,9 @@ impl DepthPlanner {
             }
         }
         let n = v.norm();
-        if n > self.cfg.cruise_speed_m_s * 1.5 {
-            v *= self.cfg.cruise_speed_m_s * 1.5 / n;
+        let top = self.cfg.cruise_speed_m_s.max(self.cfg.lateral_speed_m_s) * 1.5;
+        if n > top {
+            v *= top / n;
         }
         self.velocity = v;
         self.planned_at = now;
@@ -296,6 +303,175 @@ impl DepthPlanner {
     }
 }
 
+/// The plane across the goal direction, in square cells centred on the vehicle: for each cell,
+/// how far ahead along the goal direction a sphere of the safety radius centred there flies
+/// before it meets a point. A cell free for the horizon is an open tunnel.
+struct TunnelMap {
+    cell: f64,
+    /// Cells from the centre to an edge; the grid is (2n+1) x (2n+1), index `j * side + i`
+    /// for the cell `u = (i - n) cell` across and `v = (j - n) cell` down.
+    n: usize,
+    free: Vec<f64>,
+    /// The same, with obstacles only (no altitude band or geofence).
+    obstacle_free: Vec<f64>,
+}
+
+/// A chosen tunnel: its offset (across, down) from the vehicle, and how far the vehicle's own
+/// tunnel is free.
+struct TunnelPlan {
+    offset: (f64, f64),
+    own_free_m: f64,
+}
+
+impl TunnelMap {
+    /// From points given as (along, across, down) relative to the vehicle; `allowed(u, v)`
+    /// closes cells outside the altitude band or the geofence.
+    fn build(
+        points: impl Iterator<Item = (f64, f64, f64)>,
+        radius: f64,
+        horizon: f64,
+        cell: f64,
+        range: f64,
+        allowed: impl Fn(f64, f64) -> bool,
+    ) -> Self {
+        let n = (range / cell).ceil() as usize;
+        let side = 2 * n + 1;
+        let at = |k: usize| (k as f64 - n as f64) * cell;
+        let mut free = vec![horizon; side * side];
+        let reach = (radius / cell).ceil() as i64;
+        for (s, u, v) in points {
+            if s < -radius || s > horizon + radius {
+                continue;
+            }
+            let (ci, cj) = ((u / cell).round() as i64 + n as i64, (v / cell).round() as i64 + n as i64);
+            for j in (cj - reach).max(0)..=(cj + reach).min(side as i64 - 1) {
+                for i in (ci - reach).max(0)..=(ci + reach).min(side as i64 - 1) {
+                    let (du, dv) = (at(i as usize) - u, at(j as usize) - v);
+                    let d2 = du * du + dv * dv;
+                    if d2 < radius * radius {
+                        let along = (s - (radius * radius - d2).sqrt()).max(0.0);
+                        let f = &mut free[j as usize * side + i as usize];
+                        *f = f.min(along);
+                    }
+                }
+            }
+        }
+        // What blocks the vehicle's own tunnel, or the way sideways, is an obstacle, not the
+        // altitude band: below the band it climbs back while it flies on.
+        let obstacle_free = free.clone();
+        for j in 0..side {
+            for i in 0..side {
+                if !allowed(at(i), at(j)) {
+                    free[j * side + i] = 0.0;
+                }
+            }
+        }
+        Self {
+            cell,
+            n,
+            free,
+            obstacle_free,
+        }
+    }
+
+    /// The open tunnel (free at least `need`) nearest by a way sideways through cells free at
+    /// least `way_free`, less `clearance_weight` times its clearance (capped at `cap`). With
+    /// none in reach, the reachable tunnel that is free farthest.
+    fn choose(&self, need: f64, way_free: f64, clearance_weight: f64, cap: f64) -> TunnelPlan {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let side = 2 * self.n + 1;
+        let centre = self.n * side + self.n;
+        let open: Vec<bool> = self.free.iter().map(|f| *f >= need - 1e-9).collect();
+        // Clearance: distance to the nearest closed cell (two-pass chamfer, in cells).
+        let big = f64::INFINITY;
+        let mut clear: Vec<f64> = open.iter().map(|o| if *o { big } else { 0.0 }).collect();
+        let d1 = 1.0;
+        let d2 = std::f64::consts::SQRT_2;
+        for j in 0..side {
+            for i in 0..side {
+                let k = j * side + i;
+                let mut m = clear[k];
+                if i > 0 {
+                    m = m.min(clear[k - 1] + d1);
+                }
+                if j > 0 {
+                    m = m.min(clear[k - side] + d1);
+                    if i > 0 {
+                        m = m.min(clear[k - side - 1] + d2);
+                    }
+                    if i + 1 < side {
+                        m = m.min(clear[k - side + 1] + d2);
+                    }
+                }
+                clear[k] = m;
+            }
+        }
+        for j in (0..side).rev() {
+            for i in (0..side).rev() {
+                let k = j * side + i;
+                let mut m = clear[k];
+                if i + 1 < side {
+                    m = m.min(clear[k + 1] + d1);
+                }
+                if j + 1 < side {
+                    m = m.min(clear[k + side] + d1);
+                    if i + 1 < side {
+                        m = m.min(clear[k + side + 1] + d2);
+                    }
+                    if i > 0 {
+                        m = m.min(clear[k + side - 1] + d2);
+                    }
+                }
+                clear[k] = m;
+            }
+        }
+        // The way sideways: Dijkstra over passable cells (in metres).
+        let mut dist = vec![big; side * side];
+        let mut heap = BinaryHeap::new();
+        dist[centre] = 0.0;
+        heap.push((Reverse(0u64), centre));
+        let key = |d: f64| (d * 1e6) as u64;
+        while let Some((Reverse(dk), k)) = heap.pop() {
+            if dk > key(dist[k]) {
+                continue;
+            }
+            let (i, j) = ((k % side) as i64, (k / side) as i64);
+            for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)] {
+                let (ni, nj) = (i + di, j + dj);
+                if ni < 0 || nj < 0 || ni >= side as i64 || nj >= side as i64 {
+                    continue;
+                }
+                let nk = nj as usize * side + ni as usize;
+                if self.obstacle_free[nk] < way_free {
+                    continue;
+                }
+                let step = if di != 0 && dj != 0 { d2 } else { d1 } * self.cell;
+                let nd = dist[k] + step;
+                if nd < dist[nk] {
+                    dist[nk] = nd;
+                    heap.push((Reverse(key(nd)), nk));
+                }
+            }
+        }
+        let best_open = (0..side * side)
+            .filter(|k| open[*k] && dist[*k].is_finite())
+            .map(|k| (dist[k] - clearance_weight * (clear[k] * self.cell).min(cap), k))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let k = best_open.map(|(_, k)| k).unwrap_or_else(|| {
+            (0..side * side)
+                .filter(|k| dist[*k].is_finite())
+                .max_by(|a, b| self.free[*a].total_cmp(&self.free[*b]).then(dist[*b].total_cmp(&dist[*a])))
+                .unwrap_or(centre)
+        });
+        let at = |c: usize| (c as f64 - self.n as f64) * self.cell;
+        TunnelPlan {
+            offset: (at(k % side), at(k / side)),
+            own_free_m: self.obstacle_free[centre],
+        }
+    }
+}
+
 /// Distance from `q` to the segment from `a` to `b`.
 fn segment_distance(q: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
     let ab = b - a;
@@ -303,6 +479,68 @@ fn segment_distance(q: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
     (q - (a + ab * t)).norm()
 }
 
+/// Distance from `p` to the nearest side face of the geofence (not floor or ceiling).
+fn side_margin(f: &Geofence, p: &Point3<f64>) -> f64 {
+    (0..2).map(|i| (p[i] - f.min[i]).min(f.max[i] - p[i])).fold(f64::INFINITY, f64::min)
+}
+
 fn fence_height(f: &Geofence) -> f64 {
     -f.min.z
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points of a wall 0.6 m ahead, 4 m wide and 3 m high (relative to the vehicle, which
+    /// flies 1.5 m up), every 2 cm, with a round hole of `hole_r` centred `hole` (across, down)
+    /// from the vehicle.
+    fn wall(hole: (f64, f64), hole_r: f64) -> Vec<(f64, f64, f64)> {
+        let mut pts = Vec::new();
+        for i in -100..=100 {
+            for j in -75..=75 {
+                let (u, v) = (i as f64 * 0.02, j as f64 * 0.02);
+                if (u - hole.0).hypot(v - hole.1) > hole_r {
+                    pts.push((0.6, u, v));
+                }
+            }
+        }
+        pts
+    }
+
+    fn map(points: Vec<(f64, f64, f64)>, allowed: impl Fn(f64, f64) -> bool) -> TunnelMap {
+        TunnelMap::build(points.into_iter(), 0.2, 3.0, 0.05, 2.5, allowed)
+    }
+
+    #[test]
+    fn the_nearest_open_tunnel_is_through_the_hole_and_near_its_middle() {
+        // The wall fills the space the vehicle may use.
+        let inside = |u: f64, v: f64| u.abs() <= 1.9 && v.abs() <= 1.4;
+        let m = map(wall((0.9, -0.3), 0.27), inside);
+        let plan = m.choose(3.0, 0.3, 2.0, 0.15);
+        // Blocked 0.6 m ahead, less the safety radius.
+        assert!((plan.own_free_m - 0.4).abs() < 1e-9, "{}", plan.own_free_m);
+        // Only 0.07 m of the hole's 0.27 m radius leaves room for the 0.2 m sphere.
+        let (u, v) = plan.offset;
+        assert!((u - 0.9).hypot(v + 0.3) <= 0.07 + 1e-9, "({u}, {v})");
+        // With the hole too small for the sphere, no tunnel through the wall is open: the
+        // one chosen is the freest in reach, which the wall blocks for every cell.
+        let m = map(wall((0.9, -0.3), 0.15), inside);
+        let plan = m.choose(3.0, 0.3, 2.0, 0.15);
+        let (u, v) = plan.offset;
+        let k = ((v / 0.05).round() as i64 + 50) as usize * 101 + ((u / 0.05).round() as i64 + 50) as usize;
+        assert!(m.free[k] < 3.0, "an open cell through a hole too small: ({u}, {v})");
+    }
+
+    #[test]
+    fn below_the_altitude_band_the_vehicle_climbs_and_flies_on() {
+        // Nothing in the way; every cell less than 0.3 m above the vehicle is below the band.
+        let m = map(Vec::new(), |_, v| v <= -0.3);
+        let plan = m.choose(3.0, 0.3, 2.0, 0.15);
+        // Its own tunnel is free (the band is not an obstacle to stop for) ...
+        assert_eq!(plan.own_free_m, 3.0);
+        // ... and it rises into the band, through the closed cells between.
+        let (u, v) = plan.offset;
+        assert!(u.abs() < 1e-9 && (-0.5..=-0.3).contains(&v), "({u}, {v})");
+    }
 }

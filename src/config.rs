@@ -252,25 +252,36 @@ pub struct SupervisorConfig {
 #[serde(deny_unknown_fields)]
 pub struct BaselineConfig {
     pub cruise_speed_m_s: f64,
-    /// Safety radius of the swept corridor checked along each candidate direction.
+    /// Obstacles are inflated by this radius: a tunnel is open where a sphere of it fits.
     pub safety_radius_m: f64,
-    /// Receding-horizon length.
+    /// Receding-horizon length: a tunnel free this far (or to the goal) is open.
     pub horizon_m: f64,
     /// Potential-field repulsion range and gain.
     pub repulsion_distance_m: f64,
     pub repulsion_gain_m2_s: f64,
-    /// Cost per radian of deviation from the goal direction.
-    pub heading_cost_per_rad: f64,
-    /// Directions searched: within this yaw and pitch of the goal direction, this far apart.
-    pub search_yaw_deg: f64,
-    pub search_pitch_deg: f64,
-    pub search_step_deg: f64,
-    /// Reward for clearance (distance from the straight path, over its first
-    /// `clearance_length_m`, to the nearest point), saturating at `clearance_cap_m`: among
-    /// open directions the one through the middle of a gap wins.
+    /// Cell of the tunnel map (the plane across the goal direction).
+    pub tunnel_cell_m: f64,
+    /// How far sideways and up or down the search for an open tunnel reaches.
+    pub lateral_range_m: f64,
+    /// Sideways move toward the chosen tunnel: gain on the offset and top speed.
+    pub lateral_gain_per_s: f64,
+    pub lateral_speed_m_s: f64,
+    /// The way sideways goes only through tunnels free at least this far ahead.
+    pub lateral_free_m: f64,
+    /// Forward speed falls to zero this far before what blocks the vehicle's own tunnel, and
+    /// reaches cruise speed this much farther.
+    pub stop_distance_m: f64,
+    pub slow_distance_m: f64,
+    /// Among open tunnels, the one nearest by the way sideways wins, less this weight times
+    /// its clearance (distance to the nearest closed tunnel, capped at `clearance_cap_m`):
+    /// the middle of a gap beats its edge.
     pub clearance_weight: f64,
     pub clearance_cap_m: f64,
-    pub clearance_length_m: f64,
+    /// Tunnels below this height or closer than this to the ceiling are closed.
+    pub min_altitude_m: f64,
+    /// Tunnels closer than this to a side of the geofence are closed (the supervisor stops
+    /// motion toward a side within its own margin).
+    pub fence_margin_m: f64,
     /// Depth increase (moving-object test) tolerance.
     pub motion_tolerance_m: f64,
     /// Dodge when a moving object's predicted miss distance is below this.
@@ -559,13 +570,17 @@ impl Config {
         pos("baseline.horizon_m", b.horizon_m)?;
         pos("baseline.repulsion_distance_m", b.repulsion_distance_m)?;
         nonneg("baseline.repulsion_gain_m2_s", b.repulsion_gain_m2_s)?;
-        nonneg("baseline.heading_cost_per_rad", b.heading_cost_per_rad)?;
-        range("baseline.search_yaw_deg", b.search_yaw_deg, 0.0, 89.0)?;
-        range("baseline.search_pitch_deg", b.search_pitch_deg, 0.0, 89.0)?;
-        range("baseline.search_step_deg", b.search_step_deg, 0.1, 45.0)?;
+        range("baseline.tunnel_cell_m", b.tunnel_cell_m, 0.01, 0.5)?;
+        range("baseline.lateral_range_m", b.lateral_range_m, b.tunnel_cell_m, 10.0)?;
+        pos("baseline.lateral_gain_per_s", b.lateral_gain_per_s)?;
+        pos("baseline.lateral_speed_m_s", b.lateral_speed_m_s)?;
+        nonneg("baseline.lateral_free_m", b.lateral_free_m)?;
+        nonneg("baseline.stop_distance_m", b.stop_distance_m)?;
+        pos("baseline.slow_distance_m", b.slow_distance_m)?;
         nonneg("baseline.clearance_weight", b.clearance_weight)?;
         pos("baseline.clearance_cap_m", b.clearance_cap_m)?;
-        pos("baseline.clearance_length_m", b.clearance_length_m)?;
+        nonneg("baseline.min_altitude_m", b.min_altitude_m)?;
+        nonneg("baseline.fence_margin_m", b.fence_margin_m)?;
         pos("baseline.motion_tolerance_m", b.motion_tolerance_m)?;
         pos("baseline.dodge_miss_distance_m", b.dodge_miss_distance_m)?;
         pos("baseline.dodge_time_to_contact_s", b.dodge_time_to_contact_s)?;

@@ -338,6 +338,54 @@ fn gen_static(rng: &mut Rng, x0: f64, len: f64, c: &Corridor) -> Motif {
     Motif::StaticObstacles { obstacles }
 }
 
+/// Diameter of the largest circle inside a polygon: the narrowest place an object must pass
+/// through a hole of that shape. (For a non-convex hole it is smaller than the caliper width.)
+pub fn inscribed_diameter(poly: &[[f64; 2]]) -> f64 {
+    use crate::sim::scene::{distance_to_polygon, point_in_polygon};
+    let radius = |x: f64, y: f64| {
+        if point_in_polygon(x, y, poly) {
+            distance_to_polygon(x, y, poly)
+        } else {
+            0.0
+        }
+    };
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in poly {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    // A grid over the bounds, then a pattern search around the best node.
+    const N: usize = 48;
+    let step = [(hi[0] - lo[0]) / N as f64, (hi[1] - lo[1]) / N as f64];
+    let mut best = (0.0, [0.0; 2]);
+    for i in 0..=N {
+        for j in 0..=N {
+            let c = [lo[0] + i as f64 * step[0], lo[1] + j as f64 * step[1]];
+            let r = radius(c[0], c[1]);
+            if r > best.0 {
+                best = (r, c);
+            }
+        }
+    }
+    let mut h = [step[0], step[1]];
+    while h[0].max(h[1]) > 1e-5 {
+        let c = best.1;
+        let moved = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
+            .iter()
+            .map(|(a, b)| [c[0] + a * h[0], c[1] + b * h[1]])
+            .map(|q| (radius(q[0], q[1]), q))
+            .fold(best, |b, q| if q.0 > b.0 { q } else { b });
+        if moved.0 > best.0 {
+            best = moved;
+        } else {
+            h = [h[0] / 2.0, h[1] / 2.0];
+        }
+    }
+    2.0 * best.0
+}
+
 /// Minimum caliper width of a polygon (its narrowest extent over all directions).
 pub fn min_caliper_width(poly: &[[f64; 2]]) -> f64 {
     (0..180)
@@ -354,7 +402,7 @@ pub fn min_caliper_width(poly: &[[f64; 2]]) -> f64 {
 fn gen_gap(rng: &mut Rng, x0: f64, len: f64, _c: &Corridor) -> Motif {
     let narrowest = rng.range(0.5, 0.85);
     // A star-shaped blob with random lobes (non-convex for some seeds), scaled so its narrowest
-    // width is `narrowest`.
+    // width, the diameter of the largest circle that fits in it, is `narrowest`.
     let n = 24;
     let lobes = 2 + rng.index(3);
     let phase = rng.range(0.0, std::f64::consts::TAU);
@@ -370,7 +418,7 @@ fn gen_gap(rng: &mut Rng, x0: f64, len: f64, _c: &Corridor) -> Motif {
             [px * co - py * s, px * s + py * co]
         })
         .collect();
-    let scale = narrowest / min_caliper_width(&raw);
+    let scale = narrowest / inscribed_diameter(&raw);
     let cy = rng.range(-0.7, 0.7);
     let ch = rng.range(1.0, 1.7);
     let hole: Vec<[f64; 2]> = raw.iter().map(|p| [cy + p[0] * scale, (ch + p[1] * scale).max(0.2)]).collect();
@@ -425,13 +473,29 @@ mod tests {
             assert_eq!(kinds, vec!["dynamic", "gap", "static"]);
             for m in &s.motifs {
                 if let Motif::GapWall { .. } = m {
-                    let w = min_caliper_width(&m.hole().expect("gap wall"));
+                    let hole = m.hole().expect("gap wall");
+                    let w = inscribed_diameter(&hole);
                     assert!((0.49..=0.86).contains(&w), "seed {seed}: narrowest {w}");
+                    assert!(min_caliper_width(&hole) >= w - 1e-3, "seed {seed}");
                 }
             }
         }
         assert_ne!(Scenario::generate(1), Scenario::generate(2));
         assert_eq!(Scenario::generate(5), Scenario::generate(5));
+    }
+
+    #[test]
+    fn the_narrowest_width_of_a_hole_is_the_largest_circle_that_fits() {
+        // A 0.6 x 1.0 rectangle: the circle is 0.6 across, as its caliper width.
+        let rect = [[0.0, 0.0], [0.6, 0.0], [0.6, 1.0], [0.0, 1.0]];
+        assert!((inscribed_diameter(&rect) - 0.6).abs() < 1e-3);
+        assert!((min_caliper_width(&rect) - 0.6).abs() < 1e-9);
+        // An L of two 0.3 m wide arms, 1 m long: 1 m of caliper width, but nothing wider
+        // than about 0.3 m (0.41 at the corner) fits.
+        let l = [[0.0, 0.0], [1.0, 0.0], [1.0, 0.3], [0.3, 0.3], [0.3, 1.0], [0.0, 1.0]];
+        let d = inscribed_diameter(&l);
+        assert!((0.3..0.45).contains(&d), "{d}");
+        assert!(min_caliper_width(&l) > 0.7);
     }
 
     #[test]

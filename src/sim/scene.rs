@@ -100,6 +100,22 @@ fn throw_due(offset: &Vector3<f64>, trigger_distance_m: f64) -> bool {
 }
 
 impl Scene {
+    /// Whether nothing static (obstacles, gap walls) stands on the straight line from `a` to
+    /// `b`: a thrower throws only at a vehicle they can see, never through a wall or a tree.
+    pub fn line_of_sight(&self, a: &Point3<f64>, b: &Point3<f64>) -> bool {
+        let ab = b - a;
+        let len = ab.norm();
+        if len < 1e-9 {
+            return true;
+        }
+        let d = ab / len;
+        !self
+            .objects
+            .iter()
+            .filter(|o| matches!(o.category, Category::Static | Category::Gap))
+            .any(|o| o.shape.intersect(a, &d).is_some_and(|t| t < len))
+    }
+
     pub fn from_scenario(s: &Scenario) -> Self {
         let c = &s.corridor;
         let mut objects = Vec::new();
@@ -223,13 +239,25 @@ impl Scene {
         }
     }
 
-    /// Advance thrown objects to time `t`; launch those whose trigger the vehicle has reached,
-    /// aimed at where the vehicle will be (constant-velocity prediction).
+    /// Advance thrown objects to time `t`; launch those whose trigger the vehicle has reached
+    /// and whose thrower can see it, aimed at where the vehicle will be (constant-velocity
+    /// prediction).
     pub fn update(&mut self, t: f64, vehicle_p: &Point3<f64>, vehicle_v: &Vector3<f64>) {
         let g = Vector3::new(0.0, 0.0, GRAVITY_M_S2);
-        for th in &mut self.throws {
+        let due: Vec<bool> = self
+            .throws
+            .iter()
+            .map(|th| {
+                let from = Point3::new(th.spec.from[0], th.spec.from[1], -th.spec.from[2]);
+                th.launched.is_none()
+                    && vehicle_p.x < from.x
+                    && throw_due(&(from - vehicle_p), th.spec.trigger_distance_m)
+                    && self.line_of_sight(&from, vehicle_p)
+            })
+            .collect();
+        for (th, due) in self.throws.iter_mut().zip(due) {
             let from = Point3::new(th.spec.from[0], th.spec.from[1], -th.spec.from[2]);
-            if th.launched.is_none() && vehicle_p.x < from.x && throw_due(&(from - vehicle_p), th.spec.trigger_distance_m) {
+            if due {
                 let mut target = *vehicle_p;
                 let mut flight = (target - from).norm() / th.spec.speed_m_s;
                 for _ in 0..3 {
@@ -237,6 +265,7 @@ impl Scene {
                     flight = (target - from).norm() / th.spec.speed_m_s;
                 }
                 let v0 = (target - from) / flight - 0.5 * g * flight;
+                tracing::debug!(t, x = from.x, y = from.y, "thrown");
                 th.launched = Some((t, v0));
             }
             let obj = &mut self.objects[th.object_index];
@@ -525,6 +554,54 @@ mod tests {
         assert!(throw_due(&Vector3::new(2.0, 1.2, 0.0), 1.5), "31 degrees");
         // Not from farther than the maximum distance.
         assert!(!throw_due(&Vector3::new(5.0, 4.0, 0.0), 1.5));
+    }
+
+    #[test]
+    fn a_thrower_behind_a_wall_waits_until_the_vehicle_is_through_the_hole() {
+        use crate::sim::scenario::{Corridor, Motif, Scenario, Texture, Throw, ThrownObject};
+        let throw = Throw {
+            object: ThrownObject::Ball,
+            size_m: 0.22,
+            from: [7.0, 1.0, 1.5],
+            speed_m_s: 4.0,
+            trigger_distance_m: 4.5,
+            texture: Texture::Leather,
+        };
+        let scenario = Scenario {
+            name: "wall-then-throw".into(),
+            corridor: Corridor {
+                length_m: 14.0,
+                width_m: 4.5,
+                height_m: 3.65,
+                goal_heading_deg: 0.0,
+                goal_distance_m: 12.0,
+                start_y_m: 0.0,
+                start_h_m: 1.2,
+                start_yaw_offset_deg: 0.0,
+                texture_seed: 1,
+            },
+            motifs: vec![
+                Motif::GapWall {
+                    x_m: 4.0,
+                    thickness_m: 0.05,
+                    texture: Texture::Rock,
+                    hole_y_m: vec![-0.3, 0.3, 0.3, -0.3],
+                    hole_h_m: vec![0.9, 0.9, 1.5, 1.5],
+                },
+                Motif::Dynamic { throws: vec![throw] },
+            ],
+        };
+        let mut scene = Scene::from_scenario(&scenario);
+        let v = Vector3::new(0.4, 0.0, 0.0);
+        // 4.0 m away, within the trigger distance, but the wall hides the vehicle.
+        scene.update(0.0, &Point3::new(3.5, -1.0, -1.2), &v);
+        assert!(scene.throws[0].launched.is_none(), "thrown through the wall");
+        assert!(!scene.line_of_sight(&Point3::new(7.0, 1.0, -1.5), &Point3::new(3.5, -1.0, -1.2)));
+        // The same distance, but in line with the hole: thrown through it.
+        assert!(scene.line_of_sight(&Point3::new(7.0, 1.0, -1.5), &Point3::new(3.5, 0.0, -1.2)));
+        // Through the hole: the thrower sees it and throws.
+        scene.update(0.1, &Point3::new(4.2, 0.0, -1.2), &v);
+        assert!(scene.throws[0].launched.is_some(), "not thrown once in sight");
     }
 
     #[test]
