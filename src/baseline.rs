@@ -226,7 +226,7 @@ impl DepthPlanner {
                     let open: Vec<bool> = clear.iter().map(|c| *c > r || *c >= best - 0.02).collect();
                     let d = dodge.choose(&cands, &open, state, fence);
                     tracing::debug!(t = now, tca, miss = miss.norm(), ?open, ?d, "baseline dodge");
-                    dodge.start_ned(now, d);
+                    dodge.start_ned(now, d, state);
                 }
             }
         }
@@ -239,6 +239,12 @@ impl DepthPlanner {
         let goal_dir = Vector3::new(self.goal.heading_rad.cos(), self.goal.heading_rad.sin(), 0.0);
         let across = Vector3::new(-goal_dir.y, goal_dir.x, 0.0);
         let down = Vector3::z();
+        // Inside the altitude band (this far from floor and ceiling) and this far from the
+        // geofence's sides.
+        let in_band = |p: &Point3<f64>, alt_margin: f64, side: f64| {
+            let alt = -p.z;
+            alt >= alt_margin && alt <= fence_height(fence) - alt_margin && side_margin(fence, p) >= side
+        };
         let tunnels = TunnelMap::build(
             map.iter().map(|q| {
                 let r = q - o;
@@ -248,15 +254,25 @@ impl DepthPlanner {
             c.horizon_m,
             c.tunnel_cell_m,
             c.lateral_range_m,
+            |u, v| in_band(&(o + across * u + down * v), c.min_altitude_m, c.fence_margin_m),
             |u, v| {
-                let p = o + across * u + down * v;
-                let alt = -p.z;
-                alt >= c.min_altitude_m && alt <= fence_height(fence) - c.min_altitude_m && side_margin(fence, &p) >= c.fence_margin_m
+                // As far out of the band as the vehicle is, no farther.
+                let alt = -o.z;
+                in_band(
+                    &(o + across * u + down * v),
+                    c.min_altitude_m.min(alt).min(fence_height(fence) - alt),
+                    c.fence_margin_m.min(side_margin(fence, &o)),
+                )
             },
         );
         let remaining = self.goal.distance_m - self.goal.progress_m(&o);
         let need = c.horizon_m.min(remaining.max(c.stop_distance_m + c.slow_distance_m));
-        let plan = tunnels.choose(need, c.lateral_free_m, c.clearance_weight, c.clearance_cap_m);
+        // The way sideways keeps clear of what is nearer than `lateral_free_m` ahead (not in
+        // front of a tree the vehicle is passing), unless the vehicle itself is that close to
+        // something (sliding along a wall to its hole).
+        let own = tunnels.own_free();
+        let way_free = c.lateral_free_m.min((own - 0.05).max(0.15));
+        let plan = tunnels.choose(need, way_free, c.clearance_weight, c.clearance_cap_m);
         tracing::trace!(
             t = now,
             u = plan.offset.0,
@@ -312,8 +328,10 @@ struct TunnelMap {
     /// for the cell `u = (i - n) cell` across and `v = (j - n) cell` down.
     n: usize,
     free: Vec<f64>,
-    /// The same, with obstacles only (no altitude band or geofence).
-    obstacle_free: Vec<f64>,
+    /// The same, where the way sideways may pass: the band relaxed to the vehicle's own place.
+    way_free: Vec<f64>,
+    /// How far the vehicle's own tunnel is free of obstacles.
+    own_free_m: f64,
 }
 
 /// A chosen tunnel: its offset (across, down) from the vehicle, and how far the vehicle's own
@@ -325,7 +343,8 @@ struct TunnelPlan {
 
 impl TunnelMap {
     /// From points given as (along, across, down) relative to the vehicle; `allowed(u, v)`
-    /// closes cells outside the altitude band or the geofence.
+    /// closes cells outside the altitude band or the geofence, `passable(u, v)` those the way
+    /// sideways may not cross.
     fn build(
         points: impl Iterator<Item = (f64, f64, f64)>,
         radius: f64,
@@ -333,6 +352,7 @@ impl TunnelMap {
         cell: f64,
         range: f64,
         allowed: impl Fn(f64, f64) -> bool,
+        passable: impl Fn(f64, f64) -> bool,
     ) -> Self {
         let n = (range / cell).ceil() as usize;
         let side = 2 * n + 1;
@@ -356,13 +376,18 @@ impl TunnelMap {
                 }
             }
         }
-        // What blocks the vehicle's own tunnel, or the way sideways, is an obstacle, not the
-        // altitude band: below the band it climbs back while it flies on.
-        let obstacle_free = free.clone();
+        // What blocks the vehicle's own tunnel is an obstacle, not the altitude band: below
+        // the band it climbs back while it flies on. The way sideways may leave the band (and
+        // the geofence's margin) only as far as the vehicle is out of it.
+        let own_free_m = free[n * side + n];
+        let mut way_free = free.clone();
         for j in 0..side {
             for i in 0..side {
                 if !allowed(at(i), at(j)) {
                     free[j * side + i] = 0.0;
+                }
+                if !passable(at(i), at(j)) {
+                    way_free[j * side + i] = 0.0;
                 }
             }
         }
@@ -370,8 +395,13 @@ impl TunnelMap {
             cell,
             n,
             free,
-            obstacle_free,
+            way_free,
+            own_free_m,
         }
+    }
+
+    fn own_free(&self) -> f64 {
+        self.own_free_m
     }
 
     /// The open tunnel (free at least `need`) nearest by a way sideways through cells free at
@@ -443,7 +473,7 @@ impl TunnelMap {
                     continue;
                 }
                 let nk = nj as usize * side + ni as usize;
-                if self.obstacle_free[nk] < way_free {
+                if self.way_free[nk] < way_free {
                     continue;
                 }
                 let step = if di != 0 && dj != 0 { d2 } else { d1 } * self.cell;
@@ -467,7 +497,7 @@ impl TunnelMap {
         let at = |c: usize| (c as f64 - self.n as f64) * self.cell;
         TunnelPlan {
             offset: (at(k % side), at(k / side)),
-            own_free_m: self.obstacle_free[centre],
+            own_free_m: self.own_free(),
         }
     }
 }
@@ -508,8 +538,8 @@ mod tests {
         pts
     }
 
-    fn map(points: Vec<(f64, f64, f64)>, allowed: impl Fn(f64, f64) -> bool) -> TunnelMap {
-        TunnelMap::build(points.into_iter(), 0.2, 3.0, 0.05, 2.5, allowed)
+    fn map(points: Vec<(f64, f64, f64)>, allowed: impl Fn(f64, f64) -> bool + Copy) -> TunnelMap {
+        TunnelMap::build(points.into_iter(), 0.2, 3.0, 0.05, 2.5, allowed, allowed)
     }
 
     #[test]
@@ -535,7 +565,7 @@ mod tests {
     #[test]
     fn below_the_altitude_band_the_vehicle_climbs_and_flies_on() {
         // Nothing in the way; every cell less than 0.3 m above the vehicle is below the band.
-        let m = map(Vec::new(), |_, v| v <= -0.3);
+        let m = TunnelMap::build(std::iter::empty(), 0.2, 3.0, 0.05, 2.5, |_, v| v <= -0.3, |_, _| true);
         let plan = m.choose(3.0, 0.3, 2.0, 0.15);
         // Its own tunnel is free (the band is not an obstacle to stop for) ...
         assert_eq!(plan.own_free_m, 3.0);

@@ -231,6 +231,9 @@ pub struct DodgeConfig {
     /// A direction whose image sector is more than this fraction not free (near static
     /// things) is taken only when no other keeps the boundary margin.
     pub max_blocked_fraction: f64,
+    /// Up to this fraction of `accel_m_s2` stops the motion the vehicle had across the dodge
+    /// direction, within the push (0: a pure push).
+    pub brake_fraction: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -548,6 +551,7 @@ impl Config {
         nonneg("dodge.boundary_margin_m", dg.boundary_margin_m)?;
         nonneg("dodge.reaction_s", dg.reaction_s)?;
         range("dodge.max_blocked_fraction", dg.max_blocked_fraction, 0.0, 1.0)?;
+        range("dodge.brake_fraction", dg.brake_fraction, 0.0, 1.0)?;
         let sv = &self.supervisor;
         pos("supervisor.max_command_age_s", sv.max_command_age_s)?;
         pos("supervisor.max_speed_m_s", sv.max_speed_m_s)?;

@@ -34,6 +34,9 @@ pub struct Manoeuvre {
     pub start: f64,
     /// Unit direction in local NED.
     pub direction_ned: [f64; 3],
+    /// The push (local NED, m/s^2): along the direction, plus what stops the motion the
+    /// vehicle had across it.
+    pub accel_ned: [f64; 3],
 }
 
 #[derive(Clone, Debug)]
@@ -139,6 +142,24 @@ impl DodgePlanner {
         (carried, carried + self.push_accel(direction) * reach)
     }
 
+    /// The push commanded for `direction` from `velocity`: up to `brake_fraction` of the
+    /// acceleration limit stops the motion across the direction within the push (a thrower
+    /// aims where the vehicle would be had it kept its velocity, and the forward part of it
+    /// closes on the object), the rest pushes along it. Never more than stopping: a push does
+    /// not reverse the motion it had.
+    fn push_with_brake(&self, direction: &Vector3<f64>, velocity: &Vector3<f64>) -> Vector3<f64> {
+        let across = velocity - direction * velocity.dot(direction);
+        let mut brake = -across / self.cfg.duration_s;
+        let cap = self.cfg.brake_fraction * self.cfg.accel_m_s2;
+        if brake.norm() > cap {
+            brake *= cap / brake.norm();
+        }
+        let along = (self.cfg.accel_m_s2.powi(2) - brake.norm_squared()).max(0.0).sqrt();
+        let mut a = direction * along + brake;
+        a.z = a.z.clamp(-self.cfg.vertical_accel_m_s2, self.cfg.vertical_accel_m_s2);
+        a
+    }
+
     /// The acceleration a push in `direction` (NED unit vector) gets from the autopilot: its
     /// vertical part is capped at `vertical_accel_m_s2`.
     fn push_accel(&self, direction: &Vector3<f64>) -> Vector3<f64> {
@@ -181,14 +202,16 @@ impl DodgePlanner {
             fence,
             blocked,
         );
-        self.start_ned(now, d);
+        self.start_ned(now, d, state);
     }
 
     /// Start a manoeuvre in a given NED direction (used by the depth baseline too).
-    pub fn start_ned(&mut self, now: f64, direction: Vector3<f64>) {
+    pub fn start_ned(&mut self, now: f64, direction: Vector3<f64>, state: &VehicleState) {
+        let a = self.push_with_brake(&direction, &state.velocity_ned_m_s);
         self.active = Some(Manoeuvre {
             start: now,
             direction_ned: [direction.x, direction.y, direction.z],
+            accel_ned: [a.x, a.y, a.z],
         });
         self.count += 1;
     }
@@ -198,7 +221,7 @@ impl DodgePlanner {
         let m = self.active?;
         let age = now - m.start;
         if age < self.cfg.duration_s {
-            let a = Vector3::from(m.direction_ned) * self.cfg.accel_m_s2;
+            let a = Vector3::from(m.accel_ned);
             Some(Setpoint::acceleration(now, SetpointFrame::LocalNed, a, Yaw::Rate(0.0)))
         } else if age < self.cfg.duration_s + self.cfg.brake_s {
             Some(Setpoint::hover(now))
@@ -292,6 +315,37 @@ mod tests {
         assert!(tilted_up < -0.2, "the camera's up leans back: {tilted_up}");
         let d = same.plan_ned(up, &motion, &state, &fence, None);
         assert!(d.x.abs() < 1e-9 && d.z < -0.99, "{d:?}");
+    }
+
+    #[test]
+    fn a_dodge_stops_the_motion_across_it_and_never_reverses_it() {
+        use crate::config::Config;
+        let cfg = Config::default_config().dodge;
+        let mut planner = DodgePlanner::new(cfg.clone());
+        let (mut state, _) = hovering_north_in_open_space();
+        // Flying north at 1 m/s, dodging east.
+        state.velocity_ned_m_s = Vector3::new(1.0, 0.0, 0.0);
+        planner.start_ned(0.0, Vector3::y(), &state);
+        let a = planner.command(0.1).and_then(|sp| sp.accel_m_s2).expect("a push");
+        // Within the limit, mostly east, and north of it exactly what stops 1 m/s within the
+        // push (less than the brake share of the limit).
+        assert!((a.norm() - cfg.accel_m_s2).abs() < 1e-9, "{a:?}");
+        assert!((a.x + 1.0 / cfg.duration_s).abs() < 1e-9, "{a:?}");
+        assert!(a.y > 0.9 * cfg.accel_m_s2 && a.z.abs() < 1e-12, "{a:?}");
+        // Much faster: the brake takes only its share, and the push keeps the rest.
+        state.velocity_ned_m_s = Vector3::new(10.0, 0.0, 0.0);
+        planner.start_ned(1.0, Vector3::y(), &state);
+        let a = planner.command(1.1).and_then(|sp| sp.accel_m_s2).expect("a push");
+        assert!((a.x + cfg.brake_fraction * cfg.accel_m_s2).abs() < 1e-9, "{a:?}");
+        // Motion along the dodge direction is left alone; with a brake share of 0, nothing
+        // but the push.
+        let mut pure = DodgePlanner::new(DodgeConfig {
+            brake_fraction: 0.0,
+            ..cfg.clone()
+        });
+        pure.start_ned(2.0, Vector3::y(), &state);
+        let a = pure.command(2.1).and_then(|sp| sp.accel_m_s2).expect("a push");
+        assert!((a - Vector3::y() * cfg.accel_m_s2).norm() < 1e-9, "{a:?}");
     }
 
     #[test]

@@ -71,7 +71,8 @@ pub enum Motif {
         hole_y_m: Vec<f64>,
         hole_h_m: Vec<f64>,
     },
-    /// Objects thrown at the vehicle's predicted position when it comes within range.
+    /// Objects thrown at the vehicle's predicted position when it comes within range and the
+    /// thrower can see it (nothing static in between).
     Dynamic { throws: Vec<Throw> },
 }
 
@@ -127,7 +128,8 @@ pub struct Throw {
     pub speed_m_s: f64,
     /// Thrown when the vehicle comes this close to the launch point, or earlier when the launch
     /// point is about to leave a forward camera's view (see `scene::THROW_LATEST_BEARING_DEG`);
-    /// never once the vehicle has passed it.
+    /// never once the vehicle has passed it, and only while nothing static (a tree, a box, a
+    /// gap wall) stands between the two.
     pub trigger_distance_m: f64,
     pub texture: Texture,
 }
