@@ -270,7 +270,7 @@ impl DepthPlanner {
         // The way sideways keeps clear of what is nearer than `lateral_free_m` ahead (not in
         // front of a tree the vehicle is passing), unless the vehicle itself is that close to
         // something (sliding along a wall to its hole).
-        let own = tunnels.own_free();
+        let own = tunnels.own_free_m;
         let way_free = c.lateral_free_m.min((own - 0.05).max(0.15));
         let plan = tunnels.choose(need, way_free, c.clearance_weight, c.clearance_cap_m);
         tracing::trace!(
@@ -400,10 +400,6 @@ impl TunnelMap {
         }
     }
 
-    fn own_free(&self) -> f64 {
-        self.own_free_m
-    }
-
     /// The open tunnel (free at least `need`) nearest by a way sideways through cells free at
     /// least `way_free`, less `clearance_weight` times its clearance (capped at `cap`). With
     /// none in reach, the reachable tunnel that is free farthest.
@@ -497,7 +493,7 @@ impl TunnelMap {
         let at = |c: usize| (c as f64 - self.n as f64) * self.cell;
         TunnelPlan {
             offset: (at(k % side), at(k / side)),
-            own_free_m: self.own_free(),
+            own_free_m: self.own_free_m,
         }
     }
 }
