@@ -15,9 +15,9 @@ use crate::config::BaselineConfig;
 use crate::control::dodge::DodgePlanner;
 use crate::control::setpoint::{Setpoint, SetpointFrame, Yaw};
 use crate::control::{Geofence, Goal, VehicleState};
+use crate::perception::memory::{segment_distance, PointMemory};
 use crate::sim::render::Frame;
 use nalgebra::{Point3, Vector3};
-use std::collections::HashMap;
 
 /// Pixel stride when turning a depth image into points for the map.
 const STRIDE: usize = 3;
@@ -26,59 +26,46 @@ const STRIDE: usize = 3;
 /// a few strided samples in the 160 x 120 perception image.
 const MOTION_STRIDE: usize = 1;
 
-/// Short-term memory of the static points seen, one per voxel of this size: the camera sees 80
-/// degrees, so what the vehicle passes or flies beside has left the image but is still there.
-const VOXEL_M: f64 = 0.1;
-
-/// A remembered voxel is cleared when the current depth at its pixel is this much farther (it
+/// A remembered point is cleared when the current depth at its pixel is this much farther (it
 /// has been seen through: a moving object that left, or a mistaken point).
 const SEE_THROUGH_M: f64 = 0.3;
 
 /// Points lower than this are the floor (or what lies on it).
 const FLOOR_POINT_MAX_ALT_M: f64 = 0.25;
 
-#[derive(Default)]
-struct PointMemory {
-    voxels: HashMap<[i32; 3], (f64, Point3<f64>)>,
-}
-
-impl PointMemory {
-    fn key(p: &Point3<f64>) -> [i32; 3] {
-        [
-            (p.x / VOXEL_M).floor() as i32,
-            (p.y / VOXEL_M).floor() as i32,
-            (p.z / VOXEL_M).floor() as i32,
-        ]
-    }
-
-    /// Clear what the frame sees through, add its static points, forget what is older than
-    /// `keep_s` or farther than `range_m` from `origin`.
-    fn update(&mut self, frame: &Frame, pts: &[Point3<f64>], moving: &[bool], origin: &Point3<f64>, keep_s: f64, range_m: f64) {
-        let k = &frame.intrinsics;
-        let rot_inv = frame.pose.rot_world_from_camera().inverse();
-        self.voxels.retain(|_, (t, p)| {
-            if frame.t - *t > keep_s || (*p - origin).norm() > range_m {
-                return false;
-            }
-            let pc = rot_inv * (*p - frame.pose.position_ned_m);
-            let Some(px) = k.project(&pc) else { return true };
-            if px.x < 0.0 || px.y < 0.0 || px.x >= k.width as f64 || px.y >= k.height as f64 {
-                return true;
-            }
-            let z = frame.depth[px.y as usize * k.width + px.x as usize] as f64;
-            // Nearer or equal: still there, or hidden behind something nearer.
-            z <= pc.z + SEE_THROUGH_M || z.is_nan()
-        });
-        for (p, m) in pts.iter().zip(moving) {
-            // The floor is left to the altitude band (and the geofence), not remembered.
-            if !m && -p.z >= FLOOR_POINT_MAX_ALT_M && (p - origin).norm() <= range_m {
-                self.voxels.insert(Self::key(p), (frame.t, *p));
-            }
+/// The short-term memory of static points (the camera sees 80 degrees, so what the vehicle
+/// passes or flies beside has left the image but is still there): clear what the frame sees
+/// through, add its static points, forget what is older than `keep_s` or farther than
+/// `range_m` from `origin`.
+fn update_memory(
+    memory: &mut PointMemory,
+    frame: &Frame,
+    pts: &[Point3<f64>],
+    moving: &[bool],
+    origin: &Point3<f64>,
+    keep_s: f64,
+    range_m: f64,
+) {
+    let k = &frame.intrinsics;
+    let rot_inv = frame.pose.rot_world_from_camera().inverse();
+    memory.retain(|t, p| {
+        if frame.t - t > keep_s || (p - origin).norm() > range_m {
+            return false;
         }
-    }
-
-    fn points(&self) -> impl Iterator<Item = &Point3<f64>> {
-        self.voxels.values().map(|(_, p)| p)
+        let pc = rot_inv * (p - frame.pose.position_ned_m);
+        let Some(px) = k.project(&pc) else { return true };
+        if px.x < 0.0 || px.y < 0.0 || px.x >= k.width as f64 || px.y >= k.height as f64 {
+            return true;
+        }
+        let z = frame.depth[px.y as usize * k.width + px.x as usize] as f64;
+        // Nearer or equal: still there, or hidden behind something nearer.
+        z <= pc.z + SEE_THROUGH_M || z.is_nan()
+    });
+    for (p, m) in pts.iter().zip(moving) {
+        // The floor is left to the altitude band (and the geofence), not remembered.
+        if !m && -p.z >= FLOOR_POINT_MAX_ALT_M && (p - origin).norm() <= range_m {
+            memory.insert(frame.t, *p);
+        }
     }
 }
 
@@ -167,8 +154,15 @@ impl DepthPlanner {
         // Moving obstacles: found on every pixel, kept out of the map on the strided ones.
         let (_, moving) = self.moving_points(&Self::points(&frame, MOTION_STRIDE));
         let (moving_mask, _) = self.moving_points(&pts);
-        self.memory
-            .update(&frame, &pts, &moving_mask, &o, self.cfg.memory_s, self.cfg.horizon_m + 1.0);
+        update_memory(
+            &mut self.memory,
+            &frame,
+            &pts,
+            &moving_mask,
+            &o,
+            self.cfg.memory_s,
+            self.cfg.horizon_m + 1.0,
+        );
         let map: Vec<Point3<f64>> = self.memory.points().copied().collect();
         tracing::trace!(t = now, points = pts.len(), remembered = map.len(), "baseline map");
         if let (Some(c), Some((t0, c0))) = (moving, self.prev_moving) {
@@ -496,13 +490,6 @@ impl TunnelMap {
             own_free_m: self.own_free_m,
         }
     }
-}
-
-/// Distance from `q` to the segment from `a` to `b`.
-fn segment_distance(q: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
-    let ab = b - a;
-    let t = ((q - a).dot(&ab) / ab.norm_squared().max(1e-12)).clamp(0.0, 1.0);
-    (q - (a + ab * t)).norm()
 }
 
 /// Distance from `p` to the nearest side face of the geofence (not floor or ceiling).

@@ -23,6 +23,7 @@ pub struct Config {
     pub flow: FlowConfig,
     pub free_space: FreeSpaceConfig,
     pub detector: DetectorConfig,
+    pub memory: MemoryConfig,
     pub navigator: NavigatorConfig,
     pub dodge: DodgeConfig,
     pub supervisor: SupervisorConfig,
@@ -158,6 +159,27 @@ pub struct DetectorConfig {
     pub ignore_border_fraction: f64,
 }
 
+/// MinNav's short memory of near static points (see `perception::memory`).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MemoryConfig {
+    /// Points nearer than this whose depth flow parallax tells are remembered.
+    pub range_m: f64,
+    /// ... for this long.
+    pub keep_s: f64,
+    /// A pixel tells depth when a point at `range_m` there moves at least this much over a
+    /// frame interval, from the camera's translation alone.
+    pub min_parallax_px: f64,
+    /// Flow farther than this from the direction the translation predicts is not a static
+    /// point (a moving object, or an error).
+    pub max_direction_error_deg: f64,
+    /// Every this many pixels in both directions.
+    pub stride_px: usize,
+    /// The far side of what is seen never is: this much behind each point, along its ray,
+    /// is remembered as occupied too.
+    pub shadow_m: f64,
+}
+
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct NavigatorConfig {
@@ -186,8 +208,9 @@ pub struct NavigatorConfig {
     pub align_timeout_s: f64,
     /// After a sideways alignment longer than this, look again (explore and align once more)
     /// before flying forward: the forward camera never saw what lies just ahead of the new
-    /// position. 0 disables.
+    /// position. 0 disables. At most `align_max_rechecks` times running.
     pub align_recheck_offset_m: f64,
+    pub align_max_rechecks: u32,
     /// Heading PID on the goal direction.
     pub heading_kp_1_s: f64,
     pub heading_ki_1_s2: f64,
@@ -212,6 +235,13 @@ pub struct NavigatorConfig {
     /// Altitude band the alignment keeps to.
     pub min_altitude_m: f64,
     pub max_altitude_m: f64,
+    /// Exploratory and alignment moves stop this far (centre to point) from the near points
+    /// remembered (`[memory]`); an alignment cut short looks again before flying forward.
+    pub memory_clearance_m: f64,
+    /// An exploration that finds no free space (close in front of a wall) backs off this far
+    /// along the way the vehicle came and looks again, up to `max_retreats` times in a row.
+    pub retreat_m: f64,
+    pub max_retreats: u32,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -234,6 +264,9 @@ pub struct DodgeConfig {
     /// Up to this fraction of `accel_m_s2` stops the motion the vehicle had across the dodge
     /// direction, within the push (0: a pure push).
     pub brake_fraction: f64,
+    /// Directions whose push keeps this far from the near points remembered (`[memory]`)
+    /// come first (when none does, those that keep the most).
+    pub memory_clearance_m: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -511,6 +544,18 @@ impl Config {
         range("detector.consecutive_frames", d.consecutive_frames as f64, 1.0, 10.0)?;
         pos("detector.max_jump_norm", d.max_jump_norm)?;
         range("detector.ignore_border_fraction", d.ignore_border_fraction, 0.0, 0.4)?;
+        let m = &self.memory;
+        pos("memory.range_m", m.range_m)?;
+        nonneg("memory.keep_s", m.keep_s)?;
+        pos("memory.min_parallax_px", m.min_parallax_px)?;
+        range("memory.max_direction_error_deg", m.max_direction_error_deg, 0.0, 90.0)?;
+        range("memory.stride_px", m.stride_px as f64, 1.0, 64.0)?;
+        range("memory.shadow_m", m.shadow_m, 0.0, 2.0)?;
+        nonneg("navigator.memory_clearance_m", self.navigator.memory_clearance_m)?;
+        range("navigator.align_max_rechecks", self.navigator.align_max_rechecks as f64, 0.0, 100.0)?;
+        range("navigator.retreat_m", self.navigator.retreat_m, 0.0, 3.0)?;
+        range("navigator.max_retreats", self.navigator.max_retreats as f64, 0.0, 100.0)?;
+        nonneg("dodge.memory_clearance_m", self.dodge.memory_clearance_m)?;
         let n = &self.navigator;
         nonneg("navigator.explore_speed_x_m_s", n.explore_speed_x_m_s)?;
         nonneg("navigator.explore_speed_y_m_s", n.explore_speed_y_m_s)?;

@@ -8,6 +8,7 @@ use crate::config::DodgeConfig;
 use crate::geometry::heading_to_ned;
 use crate::perception::detector::Threat;
 use crate::perception::free_space::{sector_of, SECTORS};
+use crate::perception::memory::PointMemory;
 use nalgebra::{Point3, Vector2, Vector3};
 
 /// Unit dodge direction in the image plane (camera x right, y down) for an obstacle at image
@@ -65,6 +66,8 @@ impl DodgePlanner {
     /// away from the obstacle come first, the ones the autopilot pushes hardest in (horizontal
     /// before vertical) leading. The first whose image sector is open and whose manoeuvre ends
     /// inside the geofence margin wins. Reversing, toward the obstacle's side, comes last.
+    /// With remembered near points, only directions whose push keeps `memory_clearance_m`
+    /// from them (or, when none does, those that keep the most) count as open.
     pub fn plan_ned(
         &self,
         dir_img: Vector2<f64>,
@@ -72,6 +75,7 @@ impl DodgePlanner {
         state: &VehicleState,
         fence: &Geofence,
         blocked: Option<&[f64; SECTORS]>,
+        memory: Option<&PointMemory>,
     ) -> Vector3<f64> {
         let rot = state.pose().rot_world_from_camera();
         // Rotations of the preferred direction, the side that moves against the obstacle's
@@ -128,7 +132,23 @@ impl DodgePlanner {
         };
         let mut ranked: Vec<(Vector3<f64>, bool)> = candidates.iter().copied().zip(open).collect();
         ranked.sort_by(|a, b| key(&a.0).total_cmp(&key(&b.0)));
-        let (candidates, open): (Vec<_>, Vec<_>) = ranked.into_iter().unzip();
+        let (candidates, mut open): (Vec<_>, Vec<bool>) = ranked.into_iter().unzip();
+        if let Some(m) = memory.filter(|m| !m.is_empty()) {
+            let clear: Vec<f64> = candidates
+                .iter()
+                .map(|c| {
+                    let (carried, end) = self.sweep(state, c);
+                    m.clearance(&carried, &end)
+                })
+                .collect();
+            let best = clear.iter().copied().fold(0.0, f64::max);
+            let kept: Vec<bool> = clear
+                .iter()
+                .map(|c| *c >= self.cfg.memory_clearance_m || *c >= best - 0.02)
+                .collect();
+            let both: Vec<bool> = open.iter().zip(&kept).map(|(o, k)| *o && *k).collect();
+            open = if both.iter().any(|b| *b) { both } else { kept };
+        }
         self.choose(&candidates, &open, state, fence)
     }
 
@@ -188,7 +208,16 @@ impl DodgePlanner {
 
     /// A new threat starts a manoeuvre unless one is running.
     /// `blocked`: the newest fraction of each image sector that is not free, if known.
-    pub fn on_threat(&mut self, now: f64, threat: &Threat, state: &VehicleState, fence: &Geofence, blocked: Option<&[f64; SECTORS]>) {
+    /// `memory`: the near static points remembered, if any.
+    pub fn on_threat(
+        &mut self,
+        now: f64,
+        threat: &Threat,
+        state: &VehicleState,
+        fence: &Geofence,
+        blocked: Option<&[f64; SECTORS]>,
+        memory: Option<&PointMemory>,
+    ) {
         if self.active.is_some_and(|m| now - m.start < self.cfg.duration_s + self.cfg.brake_s) {
             // Pushing or braking: the vehicle lags its setpoints by a few tenths of a second,
             // so a second push (the obstacle is still in view as it passes) would add to the
@@ -201,6 +230,7 @@ impl DodgePlanner {
             state,
             fence,
             blocked,
+            memory,
         );
         self.start_ned(now, d, state);
     }
@@ -272,14 +302,14 @@ mod tests {
         let right = Vector2::new(1.0, 0.0);
         let motion = Vector2::new(0.0, 1.0);
         // Nothing known: straight to the right of the image, east for a north-facing camera.
-        let d = planner.plan_ned(right, &motion, &state, &fence, None);
+        let d = planner.plan_ned(right, &motion, &state, &fence, None, None);
         assert!(d.y > 0.99, "{d:?}");
         // The right of the image is full of near things: the nearest rotation that is not.
         let mut blocked = [0.0; SECTORS];
         blocked[sector_of(1.0, 0.0)] = 0.9;
-        let d = planner.plan_ned(right, &motion, &state, &fence, Some(&blocked));
+        let d = planner.plan_ned(right, &motion, &state, &fence, Some(&blocked), None);
         assert!(d.y > 0.5 && d.y < 0.8 && d.z.abs() > 0.5, "45 degrees off: {d:?}");
-        let d2 = planner.plan_ned(right, &motion, &state, &fence, Some(&[0.9; SECTORS]));
+        let d2 = planner.plan_ned(right, &motion, &state, &fence, Some(&[0.9; SECTORS]), None);
         assert!(d2.y > 0.99, "all blocked: the preferred direction after all: {d2:?}");
     }
 
@@ -296,7 +326,7 @@ mod tests {
             vertical_accel_m_s2: cfg.accel_m_s2,
             ..cfg.clone()
         });
-        let d = same.plan_ned(up, &motion, &state, &fence, None);
+        let d = same.plan_ned(up, &motion, &state, &fence, None, None);
         assert!(d.z < -0.99, "{d:?}");
         // Half as quick vertically: sideways (a quarter turn, still not toward the obstacle),
         // with the autopilot's whole push.
@@ -305,7 +335,7 @@ mod tests {
             ..cfg
         };
         let planner = DodgePlanner::new(cfg.clone());
-        let d = planner.plan_ned(up, &motion, &state, &fence, None);
+        let d = planner.plan_ned(up, &motion, &state, &fence, None, None);
         assert!(d.z.abs() < 1e-9 && d.y.abs() > 0.99, "{d:?}");
         assert!((planner.push_accel(&d).norm() - cfg.accel_m_s2).abs() < 1e-9);
         assert!(planner.push_accel(&-Vector3::z()).norm() < cfg.accel_m_s2);
@@ -313,7 +343,7 @@ mod tests {
         state.attitude = UnitQuaternion::from_euler_angles(0.0, 15f64.to_radians(), 0.0);
         let tilted_up = (state.pose().rot_world_from_camera() * Vector3::new(0.0, -1.0, 0.0)).x;
         assert!(tilted_up < -0.2, "the camera's up leans back: {tilted_up}");
-        let d = same.plan_ned(up, &motion, &state, &fence, None);
+        let d = same.plan_ned(up, &motion, &state, &fence, None, None);
         assert!(d.x.abs() < 1e-9 && d.z < -0.99, "{d:?}");
     }
 
@@ -362,19 +392,19 @@ mod tests {
             bbox_px: [0, 0, 1, 1],
         };
         // Obstacle on the left: push right (east for a north-facing camera).
-        planner.on_threat(0.0, &threat(0.0, -0.2), &state, &fence, None);
+        planner.on_threat(0.0, &threat(0.0, -0.2), &state, &fence, None, None);
         let first = planner.active().expect("a manoeuvre");
         assert!(first.direction_ned[1] > 0.9);
         // While braking, the obstacle passes to the right: no second push, no reversal.
         let braking = cfg.duration_s + 0.5 * cfg.brake_s;
         assert!(planner.command(braking).is_some_and(|sp| sp.accel_m_s2.is_none()), "braking");
-        planner.on_threat(braking, &threat(braking, 0.2), &state, &fence, None);
+        planner.on_threat(braking, &threat(braking, 0.2), &state, &fence, None, None);
         assert_eq!(planner.active(), Some(first));
         assert_eq!(planner.count, 1);
         // Once it has ended, a new threat starts a new manoeuvre.
         let after = cfg.duration_s + cfg.brake_s + 0.01;
         assert!(planner.command(after).is_none());
-        planner.on_threat(after, &threat(after, 0.2), &state, &fence, None);
+        planner.on_threat(after, &threat(after, 0.2), &state, &fence, None, None);
         assert_eq!(planner.count, 2);
         assert!(planner.active().expect("a second manoeuvre").direction_ned[1] < -0.9);
     }

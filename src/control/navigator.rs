@@ -14,6 +14,7 @@ use super::{Goal, VehicleState};
 use crate::config::NavigatorConfig;
 use crate::geometry::{heading_to_ned, wrap_pi};
 use crate::perception::free_space::FreeSpace;
+use crate::perception::memory::PointMemory;
 use nalgebra::{Vector2, Vector3};
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -74,9 +75,12 @@ pub struct Navigator {
     kept: Option<FreeSpace>,
     /// Depth of what framed the free region the last alignment aimed at.
     frame_depth_m: Option<f64>,
-    /// The last alignment was long: look again before forward (never twice running).
+    /// The last alignment was long: look again before forward (at most
+    /// `align_max_rechecks` times running).
     recheck: bool,
-    rechecked: bool,
+    rechecks: u32,
+    /// Alignments in a row that found no free space (and backed off instead).
+    retreats: u32,
     integral: f64,
     last_err: Option<(f64, f64)>,
     /// Completed iterations (explore/align/forward cycles).
@@ -99,7 +103,8 @@ impl Navigator {
             kept: None,
             frame_depth_m: None,
             recheck: false,
-            rechecked: false,
+            rechecks: 0,
+            retreats: 0,
             integral: 0.0,
             last_err: None,
             iterations: 0,
@@ -130,6 +135,12 @@ impl Navigator {
 
     /// One control step at `now`. `free` is the newest free-space percept, if any arrived.
     pub fn step(&mut self, now: f64, state: &VehicleState, free: Option<&FreeSpace>) -> Setpoint {
+        self.step_near(now, state, free, &PointMemory::default())
+    }
+
+    /// [`Navigator::step`] with the near static points remembered (that may have left the
+    /// view): exploratory and alignment moves keep `memory_clearance_m` from them.
+    pub fn step_near(&mut self, now: f64, state: &VehicleState, free: Option<&FreeSpace>, memory: &PointMemory) -> Setpoint {
         if let Some(f) = free {
             if self.wants_percept(f.t) {
                 self.kept = Some(f.clone());
@@ -146,9 +157,10 @@ impl Navigator {
                 Phase::Settle { since } => {
                     if state.velocity_ned_m_s.norm() < c.settle_speed_m_s || now - since > c.settle_timeout_s {
                         self.phase = if self.explore {
+                            self.choose_explore_signs(state, memory);
                             Phase::Explore { since: now }
                         } else {
-                            self.align_phase(now, state)
+                            self.align_phase(now, state, memory)
                         };
                         continue;
                     }
@@ -158,12 +170,19 @@ impl Navigator {
                     return Setpoint::position(now, SetpointFrame::LocalNed, state.position_ned_m.coords, hold_yaw);
                 }
                 Phase::Explore { since } => {
-                    if now - since >= c.explore_duration_s {
+                    let v = Vector3::new(0.0, self.sign[0] * c.explore_speed_x_m_s, self.sign[1] * c.explore_speed_y_m_s);
+                    // Ends early where it would come near a remembered point (what it coasts
+                    // included).
+                    let ahead = heading_to_ned(&v, state.yaw()) * c.forward_coast_s;
+                    let blocked = memory.reach(&state.position_ned_m, &ahead, c.memory_clearance_m) < 1.0;
+                    if now - since >= c.explore_duration_s || blocked {
+                        if blocked {
+                            tracing::debug!(t = now, "explore stopped short of a remembered point");
+                        }
                         self.sign = [-self.sign[0], -self.sign[1]];
-                        self.phase = self.align_phase(now, state);
+                        self.phase = self.align_phase(now, state, memory);
                         continue;
                     }
-                    let v = Vector3::new(0.0, self.sign[0] * c.explore_speed_x_m_s, self.sign[1] * c.explore_speed_y_m_s);
                     return Setpoint::velocity(now, SetpointFrame::BodyNed, self.limit_altitude(v, state), hold_yaw);
                 }
                 Phase::Align { since, target_ned, yaw } => {
@@ -188,11 +207,15 @@ impl Navigator {
                             Phase::Face { .. } => Phase::Settle { since: now },
                             _ if self.recheck => {
                                 tracing::debug!(t = now, y = state.position_ned_m.y, h = state.altitude_m(), "recheck");
-                                self.rechecked = true;
+                                // A look again after backing off does not count among those
+                                // after a long alignment.
+                                if self.retreats == 0 {
+                                    self.rechecks += 1;
+                                }
                                 Phase::Settle { since: now }
                             }
                             _ => {
-                                self.rechecked = false;
+                                self.rechecks = 0;
                                 let distance_m = self.forward_distance_m();
                                 tracing::debug!(t = now, y = state.position_ned_m.y, h = state.altitude_m(), distance_m, yaw_deg = state.yaw().to_degrees(), v = ?state.velocity_ned_m_s, "forward");
                                 let p = state.position_ned_m;
@@ -231,8 +254,32 @@ impl Navigator {
         }
     }
 
-    /// Alignment toward the kept free-space centre (Eq. 4); none kept: no sideways move.
-    fn align_phase(&mut self, now: f64, state: &VehicleState) -> Phase {
+    /// The signs of the next exploratory move: the alternating ones, unless that move (and its
+    /// coast) would come within `memory_clearance_m` of a remembered point and another sign pair would
+    /// not; then the pair that gets farthest.
+    fn choose_explore_signs(&mut self, state: &VehicleState, memory: &PointMemory) {
+        let c = &self.cfg;
+        let [sx, sy] = self.sign;
+        let reach = |sign: [f64; 2]| {
+            let v = Vector3::new(0.0, sign[0] * c.explore_speed_x_m_s, sign[1] * c.explore_speed_y_m_s);
+            let d = heading_to_ned(&v, state.yaw()) * (c.explore_duration_s + c.forward_coast_s);
+            memory.reach(&state.position_ned_m, &d, c.memory_clearance_m)
+        };
+        let options = [[sx, sy], [-sx, sy], [sx, -sy], [-sx, -sy]];
+        let reaches: Vec<f64> = options.iter().map(|o| reach(*o)).collect();
+        let best = (0..options.len())
+            .find(|&i| reaches[i] >= 1.0)
+            .unwrap_or_else(|| (0..options.len()).max_by(|&a, &b| reaches[a].total_cmp(&reaches[b])).unwrap_or(0));
+        if best != 0 {
+            tracing::debug!(y = state.position_ned_m.y, sign = ?options[best], "explore turned away from a remembered point");
+        }
+        self.sign = options[best];
+    }
+
+    /// Alignment toward the kept free-space centre (Eq. 4); none kept: no sideways move. The
+    /// move stops `memory_clearance_m` short of any remembered point on its way; a move cut short
+    /// looks again before flying forward.
+    fn align_phase(&mut self, now: f64, state: &VehicleState, memory: &PointMemory) -> Phase {
         let c = &self.cfg;
         let kept = self.kept.take();
         let centre = kept.as_ref().map(|f| f.centre).unwrap_or(Vector2::zeros());
@@ -257,6 +304,15 @@ impl Navigator {
             .unwrap_or(c.align_reference_width_m / size)
             .clamp(0.2, 4.0);
         let mut d = Vector3::new(0.0, c.align_gain_x * distance * centre.x, c.align_gain_y * distance * centre.y);
+        // No free space in view and a remembered point within a forward step (close in front
+        // of a wall): back off along the way the vehicle came and look again, rather than fly
+        // forward blind; after `max_retreats` in a row, forward as before.
+        let step = heading_to_ned(&Vector3::new(c.forward_speed_m_s * c.forward_duration_s, 0.0, 0.0), state.yaw());
+        let retreat = kept.is_none()
+            && self.retreats < c.max_retreats
+            && c.retreat_m > 0.0
+            && memory.reach(&state.position_ned_m, &step, c.memory_clearance_m) < 1.0;
+        self.retreats = if retreat { self.retreats + 1 } else { 0 };
         // Keep the move inside the camera's view: a purely sideways move can run into what the
         // forward camera cannot see; some forward motion keeps its direction within
         // `align_max_bearing_deg` of the optical axis.
@@ -267,11 +323,27 @@ impl Navigator {
         if n > c.align_max_offset_m {
             d *= c.align_max_offset_m / n;
         }
+        if retreat {
+            d = Vector3::new(-c.retreat_m, 0.0, 0.0);
+        }
         // Stay inside the altitude band.
         let alt = state.altitude_m() - d.z;
         d.z -= (c.min_altitude_m - alt).max(0.0) - (alt - c.max_altitude_m).max(0.0);
-        self.recheck = self.explore && c.align_recheck_offset_m > 0.0 && d.y.hypot(d.z) > c.align_recheck_offset_m && !self.rechecked;
         let yaw = state.yaw();
+        let reach = memory.reach(&state.position_ned_m, &heading_to_ned(&d, yaw), c.memory_clearance_m);
+        let cut = reach < 1.0 && d.norm() * (1.0 - reach) > c.align_tolerance_m;
+        if cut {
+            tracing::debug!(t = now, reach, d = ?d, "alignment cut short by a remembered point");
+            d *= reach;
+        }
+        self.recheck = retreat
+            || (self.explore
+                && c.align_recheck_offset_m > 0.0
+                && (d.y.hypot(d.z) > c.align_recheck_offset_m || cut)
+                && self.rechecks < c.align_max_rechecks);
+        if retreat {
+            tracing::debug!(t = now, retreats = self.retreats, d = ?d, "no free space: backing off");
+        }
         let target = state.position_ned_m.coords + heading_to_ned(&d, yaw);
         Phase::Align {
             since: now,
@@ -400,6 +472,88 @@ mod tests {
         );
     }
 
+    /// A post of remembered points 0.35 m to the right of the vehicle (east, facing north).
+    fn post_on_the_right() -> PointMemory {
+        let mut m = PointMemory::default();
+        for i in 0..10 {
+            m.insert(0.0, Point3::new(0.0, 0.35, -0.8 - 0.1 * i as f64));
+        }
+        m
+    }
+
+    #[test]
+    fn exploration_and_alignment_keep_clear_of_remembered_points() {
+        let cfg = Config::default_config().navigator;
+        let memory = post_on_the_right();
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let (mut t, mut first_explore, mut target, mut after_align) = (0.0, None, None, None);
+        while t < 8.0 && after_align.is_none() {
+            // Free space far to the right, behind the post.
+            let sp = nav.step_near(t, &state(t, 0.0), Some(&free_at(t, 0.6, 0.0)), &memory);
+            match nav.phase() {
+                Phase::Explore { .. } if first_explore.is_none() => first_explore = sp.velocity_m_s,
+                Phase::Align { target_ned, .. } => target = Some(target_ned),
+                p if target.is_some() && !matches!(p, Phase::Turn { .. }) => after_align = Some(p.name()),
+                _ => {}
+            }
+            t += 0.02;
+        }
+        // The alternating signs would start to the right: this exploration goes left.
+        assert!(first_explore.unwrap().y < 0.0, "{first_explore:?}");
+        // The alignment (0.6 m right) stops the clearance short of the post, and the vehicle
+        // looks again instead of flying forward from there.
+        let y = target.unwrap()[1];
+        assert!(y <= 0.35 - cfg.memory_clearance_m + 0.02 && y > -0.01, "target y {y}");
+        assert_eq!(after_align, Some("explore"));
+        // Without the memory the same alignment goes the whole way.
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let mut t = 0.0;
+        while t < 3.0 && !matches!(nav.phase(), Phase::Align { .. }) {
+            nav.step(t, &state(t, 0.0), Some(&free_at(t, 0.6, 0.0)));
+            t += 0.02;
+        }
+        let Phase::Align { target_ned, .. } = nav.phase() else {
+            panic!("aligns")
+        };
+        assert!(target_ned[1] > 0.5, "{target_ned:?}");
+    }
+
+    #[test]
+    fn no_free_space_in_view_close_to_a_wall_backs_off_and_looks_again_a_few_times() {
+        let cfg = Config::default_config().navigator;
+        // Nothing remembered ahead: forward at once, as without free space before.
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let mut t = 0.0;
+        while t < 10.0 && !matches!(nav.phase(), Phase::Forward { .. } | Phase::Align { .. }) {
+            nav.step(t, &state(t, 0.0), None);
+            t += 0.02;
+        }
+        assert!(matches!(nav.phase(), Phase::Forward { .. }), "{:?}", nav.phase());
+        // A wall remembered 0.5 m ahead.
+        let mut wall = PointMemory::default();
+        for i in -5..=5 {
+            wall.insert(0.0, Point3::new(0.5, 0.1 * i as f64, -1.2));
+        }
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let (mut t, mut targets, mut last) = (0.0, Vec::new(), None);
+        while t < 40.0 && !matches!(nav.phase(), Phase::Forward { .. }) {
+            nav.step_near(t, &state(t, 0.0), None, &wall);
+            if let Phase::Align { target_ned, since, .. } = nav.phase() {
+                if last != Some(since) {
+                    targets.push(target_ned);
+                    last = Some(since);
+                }
+            }
+            t += 0.02;
+        }
+        // `max_retreats` times back, then (the next alignment has nothing to move to) forward.
+        assert!(matches!(nav.phase(), Phase::Forward { .. }), "flies on in the end");
+        assert_eq!(targets.len() as u32, cfg.max_retreats, "{targets:?}");
+        for tg in &targets {
+            assert!((tg[0] + cfg.retreat_m).abs() < 1e-9 && tg[1].abs() < 1e-9, "backs off: {tg:?}");
+        }
+    }
+
     #[test]
     fn forward_moves_are_sized_from_the_depth_of_what_frames_the_free_region() {
         let cfg = Config::default_config().navigator;
@@ -466,7 +620,7 @@ mod tests {
     #[test]
     fn a_long_sideways_alignment_looks_again_before_flying_forward() {
         let cfg = Config::default_config().navigator;
-        let mut nav = Navigator::new(cfg, goal(), true, 0.0);
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
         let mut t = 0.0;
         let mut seen = Vec::new();
         while t < 12.0 && nav.iterations < 1 {
@@ -478,7 +632,13 @@ mod tests {
             }
             t += 0.02;
         }
-        assert_eq!(&seen[..5], &["explore", "align", "explore", "align", "forward"][..], "{seen:?}");
+        // Looks again `align_max_rechecks` times, then flies forward.
+        let mut expected = vec!["explore", "align"];
+        for _ in 0..cfg.align_max_rechecks {
+            expected.extend(["explore", "align"]);
+        }
+        expected.push("forward");
+        assert_eq!(&seen[..expected.len()], &expected[..], "{seen:?}");
     }
 
     #[test]

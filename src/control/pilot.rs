@@ -8,13 +8,16 @@ use super::navigator::{Navigator, Phase};
 use super::supervisor::{Decision, Supervisor};
 use super::{Geofence, Goal, VehicleState};
 use crate::baseline::DepthPlanner;
-use crate::config::{Config, FreeSpaceConfig};
+use crate::config::{Config, FreeSpaceConfig, MemoryConfig};
 use crate::flow::FlowField;
 use crate::geometry::Intrinsics;
 use crate::perception::detector::{DynamicDetector, Threat};
 use crate::perception::free_space::{self, FreeSpace};
+use crate::perception::memory::{PointMemory, VOXEL_M};
+use crate::perception::parallax::{self, NearPoints};
 use crate::perception::EgoMotion;
 use crate::sim::render::Frame;
+use std::collections::VecDeque;
 
 /// What perception made of one flow field.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -27,6 +30,10 @@ pub struct Percept {
     /// the dodge keeps out of directions full of near things.
     #[serde(default)]
     pub blocked_sectors: Option<[f64; free_space::SECTORS]>,
+    /// Near static points flow parallax gave depth to (MinNav's memory). Not recorded: a
+    /// recorded flight's flow inputs give them again.
+    #[serde(skip)]
+    pub near: NearPoints,
 }
 
 /// What decides the non-reflex motion.
@@ -47,7 +54,18 @@ pub struct Pilot {
     free: Option<FreeSpace>,
     /// Newest per-sector nearness.
     blocked_sectors: Option<[f64; free_space::SECTORS]>,
+    memory_cfg: MemoryConfig,
+    /// Near static points that left the view (MinNav only).
+    memory: PointMemory,
+    /// Recent vehicle states, to place near points with the pose their flow was seen from.
+    history: VecDeque<VehicleState>,
 }
+
+/// How much vehicle state history the pilot keeps: more than a percept's latency.
+const HISTORY_S: f64 = 1.0;
+
+/// Near points lower than this are the floor, not remembered.
+const FLOOR_POINT_MAX_ALT_M: f64 = 0.25;
 
 impl Pilot {
     /// MinNav, with or without the exploratory move.
@@ -73,7 +91,66 @@ impl Pilot {
             supervisor: Supervisor::new(cfg.supervisor.clone(), fence),
             free: None,
             blocked_sectors: None,
+            memory_cfg: cfg.memory.clone(),
+            memory: PointMemory::default(),
+            history: VecDeque::new(),
         }
+    }
+
+    fn remember_state(&mut self, state: &VehicleState) {
+        if self.history.back().is_some_and(|b| state.t <= b.t) {
+            return;
+        }
+        self.history.push_back(*state);
+        while self.history.front().is_some_and(|f| state.t - f.t > HISTORY_S) {
+            self.history.pop_front();
+        }
+    }
+
+    /// The vehicle state at `t`, interpolated from the history; None outside it.
+    fn state_at(&self, t: f64) -> Option<VehicleState> {
+        let i = self.history.iter().position(|s| s.t >= t)?;
+        let b = self.history[i];
+        if i == 0 {
+            return (b.t - t < 1e-6).then_some(b);
+        }
+        let a = self.history[i - 1];
+        let f = (t - a.t) / (b.t - a.t).max(1e-9);
+        Some(VehicleState {
+            t,
+            position_ned_m: a.position_ned_m + (b.position_ned_m - a.position_ned_m) * f,
+            velocity_ned_m_s: a.velocity_ned_m_s.lerp(&b.velocity_ned_m_s, f),
+            attitude: a.attitude.slerp(&b.attitude, f),
+        })
+    }
+
+    /// The near static points remembered now (MinNav).
+    pub fn memory(&self) -> &PointMemory {
+        &self.memory
+    }
+
+    /// Add a percept's near points to the memory, placed with the pose they were seen from, and
+    /// forget what is old or far.
+    fn remember_points(&mut self, now: f64, near: &NearPoints, state: &VehicleState) {
+        let c = &self.memory_cfg;
+        if let Some(seen) = self.state_at(near.t).filter(|_| !near.points_cam.is_empty()) {
+            let pose = seen.pose();
+            // What lies behind a seen point is never seen: it is taken as occupied for
+            // `shadow_m` along the point's ray, in steps of a voxel.
+            let steps = (c.shadow_m / VOXEL_M).round() as usize;
+            for p in &near.points_cam {
+                let pc = nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                let ray = pc.normalize();
+                for k in 0..=steps {
+                    let w = pose.position_ned_m + pose.camera_vec_to_world(&(pc + ray * (k as f64 * VOXEL_M)));
+                    // The floor is the altitude band's business.
+                    if -w.z >= FLOOR_POINT_MAX_ALT_M {
+                        self.memory.insert(near.t, w);
+                    }
+                }
+            }
+        }
+        self.memory.forget(now, c.keep_s, &state.position_ned_m, c.range_m + 1.0);
     }
 
     /// Perception on one flow field: the detector (which needs every field, two running) and
@@ -84,11 +161,19 @@ impl Pilot {
             Ok((f, s)) => (f, Some(s)),
             Err(_) => (None, None),
         };
+        let near = match self.planner {
+            Planner::MinNav(_) => {
+                let exclude: Vec<[usize; 4]> = threat.iter().map(|t| t.bbox_px).collect();
+                parallax::near_points(flow, intrinsics, ego, &self.memory_cfg, self.free_cfg.max_sigma_px, &exclude)
+            }
+            Planner::Depth(_) => NearPoints::default(),
+        };
         Percept {
             t: flow.t,
             free,
             threat,
             blocked_sectors,
+            near,
         }
     }
 
@@ -101,13 +186,21 @@ impl Pilot {
     /// Apply a percept that has arrived at `now`. Returns true when it started a dodge.
     pub fn on_percept(&mut self, now: f64, percept: &Percept, state: &VehicleState) -> bool {
         let mut dodged = false;
+        self.remember_state(state);
+        self.remember_points(now, &percept.near, state);
         if percept.blocked_sectors.is_some() {
             self.blocked_sectors = percept.blocked_sectors;
         }
         if let Some(th) = &percept.threat {
             let before = self.dodge.count;
-            self.dodge
-                .on_threat(now, th, state, self.supervisor.fence(), self.blocked_sectors.as_ref());
+            self.dodge.on_threat(
+                now,
+                th,
+                state,
+                self.supervisor.fence(),
+                self.blocked_sectors.as_ref(),
+                Some(&self.memory),
+            );
             dodged = self.dodge.count > before;
             if dodged {
                 tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, motion = ?th.image_velocity, dir = ?self.dodge.active(), "dodge");
@@ -132,6 +225,7 @@ impl Pilot {
 
     /// One control step: dodge preempts the planner; the supervisor checks what leaves.
     pub fn step(&mut self, now: f64, state: &VehicleState) -> Decision {
+        self.remember_state(state);
         let dodge_sp = self.dodge.command(now);
         let free = self.free.take();
         let planned = match &mut self.planner {
@@ -140,7 +234,7 @@ impl Pilot {
                     nav.interrupt(now);
                     None
                 } else {
-                    Some(nav.step(now, state, free.as_ref()))
+                    Some(nav.step_near(now, state, free.as_ref(), &self.memory))
                 }
             }
             Planner::Depth(b) => Some(b.command(now, state)),
@@ -217,6 +311,7 @@ mod tests {
             free: None,
             threat: Some(threat),
             blocked_sectors: None,
+            near: NearPoints::default(),
         };
         assert!(p.on_percept(0.1, &percept, &state(0.1)));
         let d = p.step(0.1, &state(0.1));
@@ -225,5 +320,52 @@ mod tests {
         // The reflex is short; afterwards the navigator has the vehicle again.
         let after = p.step(5.0, &state(5.0));
         assert_eq!(after.source, Source::Navigator);
+    }
+
+    #[test]
+    fn near_points_are_remembered_where_they_were_seen_from_and_forgotten_later() {
+        let mut p = pilot();
+        // The vehicle moves north at 1 m/s; the points were seen from where it was at t = 1.
+        let at = |t: f64| VehicleState {
+            position_ned_m: Point3::new(t, 0.0, -1.2),
+            velocity_ned_m_s: Vector3::new(1.0, 0.0, 0.0),
+            ..state(t)
+        };
+        for i in 0..=20 {
+            p.step(0.1 * i as f64, &at(0.1 * i as f64));
+        }
+        // One point 1 m ahead of the camera (north), one 0.5 m to its right (east) and the
+        // floor below.
+        let near = NearPoints {
+            t: 1.0,
+            points_cam: vec![[0.0, 0.0, 1.0], [0.5, 0.0, 1.0], [0.0, 1.15, 1.0]],
+        };
+        let percept = Percept {
+            t: 1.05,
+            near,
+            ..Default::default()
+        };
+        p.on_percept(2.0, &percept, &at(2.0));
+        let pts: Vec<_> = p.memory().points().copied().collect();
+        let cfg = Config::default_config().memory;
+        // Each remembered point lies on the ray of one seen point (from the camera at x = 1),
+        // at it or up to the shadow behind it; the floor point is left out.
+        let seen = [Point3::new(2.0, 0.0, -1.2), Point3::new(2.0, 0.5, -1.2)];
+        let camera = Point3::new(1.0, 0.0, -1.2);
+        let on_a_ray = |q: &Point3<f64>| {
+            seen.iter().any(|s| {
+                let ray = (s - camera).normalize();
+                let along = (q - s).dot(&ray);
+                (q - s - ray * along).norm() < 1e-9 && along > -1e-9 && along <= cfg.shadow_m + 1e-9
+            })
+        };
+        assert!(!pts.is_empty() && pts.iter().all(on_a_ray), "{pts:?}");
+        for s in &seen {
+            assert!(pts.iter().any(|q| (q - s).norm() <= VOXEL_M), "{s:?} remembered: {pts:?}");
+        }
+        // Long after: gone.
+        let later = cfg.keep_s + 3.0;
+        p.on_percept(later, &Percept::default(), &at(later));
+        assert!(p.memory().is_empty());
     }
 }

@@ -1,9 +1,12 @@
 //! Motif classification from flow + uncertainty, pure (no I/O, time passed in):
 //! [`free_space`] (largest low-flow region after an exploratory move) and [`detector`]
-//! (high flow AND high uncertainty on consecutive frames = moving obstacle).
+//! (high flow AND high uncertainty on consecutive frames = moving obstacle), and the near
+//! points flow parallax gives depth to ([`parallax`]), for a short [`memory`] of what left the view.
 
 pub mod detector;
 pub mod free_space;
+pub mod memory;
+pub mod parallax;
 
 use nalgebra::Vector3;
 

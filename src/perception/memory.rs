@@ -1,0 +1,128 @@
+//! A short memory of near static points, in local NED, one per 10 cm voxel.
+//!
+//! A forward camera with an 80 degree field of view loses what the vehicle flies beside: a tree
+//! 0.35 m to the side leaves the image while it is still 0.4 m ahead. MinNav remembers the near
+//! points its exploratory moves gave depth to ([`super::parallax`]) for a few seconds, and keeps
+//! its sideways moves and dodges clear of them; the depth baseline remembers its depth frames'
+//! points the same way. Pure: points and times in, distances out.
+
+use nalgebra::{Point3, Vector3};
+use std::collections::HashMap;
+
+/// Voxel edge: one remembered point per cube.
+pub const VOXEL_M: f64 = 0.1;
+
+#[derive(Clone, Debug, Default)]
+pub struct PointMemory {
+    voxels: HashMap<[i32; 3], (f64, Point3<f64>)>,
+}
+
+impl PointMemory {
+    fn key(p: &Point3<f64>) -> [i32; 3] {
+        [
+            (p.x / VOXEL_M).floor() as i32,
+            (p.y / VOXEL_M).floor() as i32,
+            (p.z / VOXEL_M).floor() as i32,
+        ]
+    }
+
+    /// Remember `p`, seen at `t` (the newest point of a voxel replaces the older one).
+    pub fn insert(&mut self, t: f64, p: Point3<f64>) {
+        self.voxels.insert(Self::key(&p), (t, p));
+    }
+
+    /// Keep only the points for which `keep(t_seen, point)` holds.
+    pub fn retain(&mut self, mut keep: impl FnMut(f64, &Point3<f64>) -> bool) {
+        self.voxels.retain(|_, (t, p)| keep(*t, p));
+    }
+
+    /// Forget what was seen before `now - keep_s` or lies farther than `range_m` from `origin`.
+    pub fn forget(&mut self, now: f64, keep_s: f64, origin: &Point3<f64>, range_m: f64) {
+        self.retain(|t, p| now - t <= keep_s && (p - origin).norm() <= range_m);
+    }
+
+    pub fn len(&self) -> usize {
+        self.voxels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.voxels.is_empty()
+    }
+
+    pub fn points(&self) -> impl Iterator<Item = &Point3<f64>> {
+        self.voxels.values().map(|(_, p)| p)
+    }
+
+    /// Distance from the segment `a`-`b` to the nearest remembered point (infinite when none).
+    pub fn clearance(&self, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+        self.points().map(|q| segment_distance(q, a, b)).fold(f64::INFINITY, f64::min)
+    }
+
+    /// How much of the move `offset` from `a` (0-1) can be flown before it comes nearer than
+    /// `radius_m` to a remembered point. Starting nearer than that already (beside a wall), the
+    /// move may go on as long as it does not come nearer than it started.
+    pub fn reach(&self, a: &Point3<f64>, offset: &Vector3<f64>, radius_m: f64) -> f64 {
+        if self.is_empty() || offset.norm() < 1e-9 {
+            return 1.0;
+        }
+        let near = |p: &Point3<f64>| self.points().map(|q| (q - p).norm()).fold(f64::INFINITY, f64::min);
+        let need = radius_m.min(near(a) - 1e-3);
+        // Steps of at most 2 cm: a point cannot slip between two samples.
+        let n = ((offset.norm() / 0.02).ceil() as usize).max(1);
+        for i in 1..=n {
+            let s = i as f64 / n as f64;
+            if near(&(a + offset * s)) < need {
+                return (i - 1) as f64 / n as f64;
+            }
+        }
+        1.0
+    }
+}
+
+/// Distance from `q` to the segment from `a` to `b`.
+pub fn segment_distance(q: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+    let ab = b - a;
+    let t = ((q - a).dot(&ab) / ab.norm_squared().max(1e-12)).clamp(0.0, 1.0);
+    (q - (a + ab * t)).norm()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A vertical post of points at (1, 0.5), from the floor to 2 m up.
+    fn post() -> PointMemory {
+        let mut m = PointMemory::default();
+        for i in 0..20 {
+            m.insert(0.0, Point3::new(1.0, 0.5, -0.1 * i as f64));
+        }
+        m
+    }
+
+    #[test]
+    fn a_move_stops_short_of_a_remembered_post_and_a_move_away_is_free() {
+        let m = post();
+        let a = Point3::new(1.0, 0.0, -1.0);
+        // Toward the post (0.5 m away), keeping 0.3: at most 0.2 m of the 0.4 m move.
+        let s = m.reach(&a, &Vector3::new(0.0, 0.4, 0.0), 0.3);
+        assert!((0.4 * s - 0.2).abs() <= 0.021, "reach {s}");
+        // Away from it, or past it along x at a safe distance: all of it.
+        assert_eq!(m.reach(&a, &Vector3::new(0.0, -0.4, 0.0), 0.3), 1.0);
+        assert_eq!(m.reach(&a, &Vector3::new(1.0, 0.0, 0.0), 0.3), 1.0);
+        // Already 0.2 m from it: sliding along keeps going, closing in does not.
+        let beside = Point3::new(1.0, 0.3, -1.0);
+        assert_eq!(m.reach(&beside, &Vector3::new(-0.4, 0.0, 0.0), 0.3), 1.0);
+        assert_eq!(m.reach(&beside, &Vector3::new(0.0, 0.1, 0.0), 0.3), 0.0);
+        assert!((m.clearance(&a, &beside) - 0.2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn old_and_far_points_are_forgotten() {
+        let mut m = post();
+        m.insert(5.0, Point3::new(4.0, 0.0, -1.0));
+        m.forget(5.0, 2.0, &Point3::new(4.0, 0.0, -1.0), 10.0);
+        assert_eq!(m.len(), 1);
+        m.forget(5.0, 2.0, &Point3::new(0.0, 0.0, -1.0), 3.0);
+        assert!(m.is_empty());
+    }
+}
