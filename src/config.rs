@@ -206,6 +206,9 @@ pub struct NavigatorConfig {
     pub align_max_offset_m: f64,
     pub align_tolerance_m: f64,
     pub align_timeout_s: f64,
+    /// ... and the timeout when the free region's frame is near enough to fly through
+    /// (`forward_pass_depth_m`): a gap needs the whole alignment.
+    pub align_pass_timeout_s: f64,
     /// After a sideways alignment longer than this, look again (explore and align once more)
     /// before flying forward: the forward camera never saw what lies just ahead of the new
     /// position. 0 disables. At most `align_max_rechecks` times running.
@@ -552,6 +555,7 @@ impl Config {
         range("memory.stride_px", m.stride_px as f64, 1.0, 64.0)?;
         range("memory.shadow_m", m.shadow_m, 0.0, 2.0)?;
         nonneg("navigator.memory_clearance_m", self.navigator.memory_clearance_m)?;
+        pos("navigator.align_pass_timeout_s", self.navigator.align_pass_timeout_s)?;
         range("navigator.align_max_rechecks", self.navigator.align_max_rechecks as f64, 0.0, 100.0)?;
         range("navigator.retreat_m", self.navigator.retreat_m, 0.0, 3.0)?;
         range("navigator.max_retreats", self.navigator.max_retreats as f64, 0.0, 100.0)?;

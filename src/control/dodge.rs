@@ -141,6 +141,7 @@ impl DodgePlanner {
                     m.clearance(&carried, &end)
                 })
                 .collect();
+            tracing::debug!(?clear, "dodge memory clearance");
             let best = clear.iter().copied().fold(0.0, f64::max);
             let kept: Vec<bool> = clear
                 .iter()
@@ -149,6 +150,7 @@ impl DodgePlanner {
             let both: Vec<bool> = open.iter().zip(&kept).map(|(o, k)| *o && *k).collect();
             open = if both.iter().any(|b| *b) { both } else { kept };
         }
+        tracing::debug!(?candidates, ?open, ?blocked, "dodge candidates");
         self.choose(&candidates, &open, state, fence)
     }
 

@@ -189,7 +189,11 @@ impl Navigator {
                     let target = Vector3::from(target_ned);
                     let arrived = (target - state.position_ned_m.coords).norm() < c.align_tolerance_m
                         && state.velocity_ned_m_s.norm() < c.settle_speed_m_s;
-                    if arrived || now - since >= c.align_timeout_s {
+                    // Before a move through a near frame (a gap) the alignment may take longer:
+                    // the position controller closes the last centimetres slowly.
+                    let passing = self.frame_depth_m.is_some_and(|d| d <= c.forward_pass_depth_m);
+                    let timeout_s = if passing { c.align_pass_timeout_s } else { c.align_timeout_s };
+                    if arrived || now - since >= timeout_s {
                         self.phase = Phase::Turn { since: now };
                         self.integral = 0.0;
                         self.last_err = None;

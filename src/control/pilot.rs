@@ -163,7 +163,15 @@ impl Pilot {
         };
         let near = match self.planner {
             Planner::MinNav(_) => {
-                let exclude: Vec<[usize; 4]> = threat.iter().map(|t| t.bbox_px).collect();
+                // A moving object's box, grown by a tenth of the image: its flow is no static
+                // point (its rim, uncertain, is left out by sigma anyway).
+                let grow = flow.width / 10;
+                let exclude: Vec<[usize; 4]> = self
+                    .detector
+                    .candidate_bbox()
+                    .iter()
+                    .map(|b| [b[0].saturating_sub(grow), b[1].saturating_sub(grow), b[2] + grow, b[3] + grow])
+                    .collect();
                 parallax::near_points(flow, intrinsics, ego, &self.memory_cfg, self.free_cfg.max_sigma_px, &exclude)
             }
             Planner::Depth(_) => NearPoints::default(),

@@ -136,6 +136,8 @@ pub struct DynamicDetector {
     cfg: DetectorConfig,
     streak: u32,
     last: Option<Vector2<f64>>,
+    /// Bounding box of the newest frame's candidate, confirmed or not.
+    last_bbox: Option<[usize; 4]>,
 }
 
 impl DynamicDetector {
@@ -144,12 +146,20 @@ impl DynamicDetector {
             cfg,
             streak: 0,
             last: None,
+            last_bbox: None,
         }
+    }
+
+    /// Bounding box (c0, r0, c1, r1) of the newest frame's candidate, before it is confirmed
+    /// too: what may be a moving object is not a static point.
+    pub fn candidate_bbox(&self) -> Option<[usize; 4]> {
+        self.last_bbox
     }
 
     pub fn reset(&mut self) {
         self.streak = 0;
         self.last = None;
+        self.last_bbox = None;
     }
 
     /// Feed the flow of one frame pair; a threat once the candidate has persisted.
@@ -170,6 +180,7 @@ impl DynamicDetector {
         let near_last = self.last.is_none_or(|p| (p - c.centre).norm() <= self.cfg.max_jump_norm);
         self.streak = if near_last { self.streak + 1 } else { 1 };
         self.last = Some(c.centre);
+        self.last_bbox = Some(c.bbox_px);
         (self.streak >= self.cfg.consecutive_frames).then_some(Threat {
             t,
             centre: c.centre,
@@ -233,7 +244,11 @@ mod tests {
         let mut d = DynamicDetector::new(cfg.detector.clone());
         assert!(d.update(&flow_with_blob(0.0, Some((100, 60))), &k, &EGO).is_none());
         assert!(d.update(&flow_with_blob(0.07, None), &k, &EGO).is_none());
+        assert_eq!(d.candidate_bbox(), None, "no candidate, no box");
         assert!(d.update(&flow_with_blob(0.13, Some((100, 60))), &k, &EGO).is_none());
+        // Not a threat yet, but its box is known (the memory leaves it out).
+        let b = d.candidate_bbox().expect("a candidate's box");
+        assert!(b[0] <= 95 && b[2] >= 104 && b[1] <= 55 && b[3] >= 64, "{b:?}");
     }
 
     #[test]

@@ -286,7 +286,12 @@ fn step(
             } else {
                 replayed.pop_front().unwrap_or_default()
             };
-            if percept != rec.percept {
+            // Near points are not recorded (the flow inputs give them again): compared without.
+            let as_recorded = Percept {
+                near: Default::default(),
+                ..percept.clone()
+            };
+            if as_recorded != rec.percept {
                 report.percepts_differing += 1;
                 note_difference(report, topic, report.percepts, rec.now, m.offset, &rec.percept, &percept);
             }
