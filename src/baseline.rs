@@ -15,7 +15,7 @@ use crate::config::BaselineConfig;
 use crate::control::dodge::DodgePlanner;
 use crate::control::setpoint::{Setpoint, SetpointFrame, Yaw};
 use crate::control::{Geofence, Goal, VehicleState};
-use crate::perception::memory::{segment_distance, PointMemory};
+use crate::perception::memory::PointMemory;
 use crate::sim::render::Frame;
 use nalgebra::{Point3, Vector3};
 
@@ -204,20 +204,8 @@ impl DepthPlanner {
                         })
                         .collect();
                     // Directions whose push keeps clear of the remembered static points first.
-                    // (Where the present speed carries the vehicle is the same for all of
-                    // them, so only the push itself is compared.) Passing close beside an
-                    // obstacle, none may keep the full clearance: then those that keep the
-                    // most.
-                    let clearance = |c: &Vector3<f64>| {
-                        let (carried, end) = dodge.sweep(state, c);
-                        map.iter()
-                            .map(|q| segment_distance(q, &carried, &end))
-                            .fold(f64::INFINITY, f64::min)
-                    };
-                    let clear: Vec<f64> = cands.iter().map(clearance).collect();
                     let r = self.cfg.safety_radius_m + self.cfg.dodge_clearance_m;
-                    let best = clear.iter().copied().fold(0.0, f64::max);
-                    let open: Vec<bool> = clear.iter().map(|c| *c > r || *c >= best - 0.02).collect();
+                    let open = dodge.clear_of(&cands, state, &self.memory, r);
                     let d = dodge.choose(&cands, &open, state, fence);
                     tracing::debug!(t = now, tca, miss = miss.norm(), ?open, ?d, "baseline dodge");
                     dodge.start_ned(now, d, state);

@@ -134,24 +134,29 @@ impl DodgePlanner {
         ranked.sort_by(|a, b| key(&a.0).total_cmp(&key(&b.0)));
         let (candidates, mut open): (Vec<_>, Vec<bool>) = ranked.into_iter().unzip();
         if let Some(m) = memory.filter(|m| !m.is_empty()) {
-            let clear: Vec<f64> = candidates
-                .iter()
-                .map(|c| {
-                    let (carried, end) = self.sweep(state, c);
-                    m.clearance(&carried, &end)
-                })
-                .collect();
-            tracing::debug!(?clear, "dodge memory clearance");
-            let best = clear.iter().copied().fold(0.0, f64::max);
-            let kept: Vec<bool> = clear
-                .iter()
-                .map(|c| *c >= self.cfg.memory_clearance_m || *c >= best - 0.02)
-                .collect();
+            let kept = self.clear_of(&candidates, state, m, self.cfg.memory_clearance_m);
             let both: Vec<bool> = open.iter().zip(&kept).map(|(o, k)| *o && *k).collect();
             open = if both.iter().any(|b| *b) { both } else { kept };
         }
         tracing::debug!(?candidates, ?open, ?blocked, "dodge candidates");
         self.choose(&candidates, &open, state, fence)
+    }
+
+    /// Which of `candidates` (NED unit vectors) push the vehicle along a path that keeps at
+    /// least `radius_m` from every point of `memory`; when none does (passing close beside an
+    /// obstacle), those that keep the most. Where the present speed carries the vehicle is the
+    /// same for all of them, so only the push itself is compared.
+    pub fn clear_of(&self, candidates: &[Vector3<f64>], state: &VehicleState, memory: &PointMemory, radius_m: f64) -> Vec<bool> {
+        let clear: Vec<f64> = candidates
+            .iter()
+            .map(|c| {
+                let (carried, end) = self.sweep(state, c);
+                memory.clearance(&carried, &end)
+            })
+            .collect();
+        tracing::debug!(?clear, "dodge clearance from remembered points");
+        let best = clear.iter().copied().fold(0.0, f64::max);
+        clear.iter().map(|c| *c >= radius_m || *c >= best - 0.02).collect()
     }
 
     /// The path of a manoeuvre in `direction` (NED unit vector): where the present speed

@@ -80,7 +80,7 @@ impl PointMemory {
 }
 
 /// Distance from `q` to the segment from `a` to `b`.
-pub fn segment_distance(q: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+fn segment_distance(q: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
     let ab = b - a;
     let t = ((q - a).dot(&ab) / ab.norm_squared().max(1e-12)).clamp(0.0, 1.0);
     (q - (a + ab * t)).norm()
