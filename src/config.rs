@@ -157,6 +157,11 @@ pub struct DetectorConfig {
     /// Pixels this close to the image edge (fraction of the width) are ignored: flow there
     /// leaves the image and its uncertainty says nothing about motion.
     pub ignore_border_fraction: f64,
+    /// A certain blob whose flow stretches across the static epipolar direction by more or less
+    /// than a static surface at the depth its flow gives (see `perception::detector::looming`)
+    /// is a candidate too: the difference per second (for an object thrown straight at the
+    /// camera, one over its time to contact). 0 turns the cue off.
+    pub min_looming_per_s: f64,
 }
 
 /// MinNav's short memory of near static points (see `perception::memory`).
@@ -547,6 +552,7 @@ impl Config {
         range("detector.consecutive_frames", d.consecutive_frames as f64, 1.0, 10.0)?;
         pos("detector.max_jump_norm", d.max_jump_norm)?;
         range("detector.ignore_border_fraction", d.ignore_border_fraction, 0.0, 0.4)?;
+        range("detector.min_looming_per_s", d.min_looming_per_s, 0.0, 20.0)?;
         let m = &self.memory;
         pos("memory.range_m", m.range_m)?;
         nonneg("memory.keep_s", m.keep_s)?;

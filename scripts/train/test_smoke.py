@@ -318,6 +318,31 @@ class TrainAndExport(unittest.TestCase):
         # an untrained net with other weights must not match: the comparison can fail
         self.assertGreater(max(diffs.values()), 1e-3)
 
+    def test_init_from_export_restores_weights_and_step(self):
+        run = os.path.join(self.tmp, "run")
+        self.run_train(run, 2)
+        out = os.path.join(self.tmp, "m.onnx")
+        export.main(["--checkpoint", os.path.join(run, "checkpoints", "best.pt"), "--out", out])
+        net = model.build("half")
+        self.assertEqual(train.init_from_onnx(net, out, "half"), 2)
+        ck = torch.load(os.path.join(run, "checkpoints", "best.pt"), weights_only=False)
+        for k, v in net.state_dict().items():
+            self.assertTrue(torch.equal(v, ck["model"][k].cpu()), k)
+        # a new run started from it counts on from the exported step
+        again = os.path.join(self.tmp, "again")
+        argv = ["--data", self.data, "--variant", "half", "--width", "48", "--height", "32", "--batch", "2",
+                "--steps", "3", "--val-every", "1", "--val-count", "2", "--log-every", "1", "--run-dir", again,
+                "--init-onnx", out]
+        train.main(argv)
+        self.assertEqual(torch.load(os.path.join(again, "checkpoints", "last.pt"), weights_only=False)["step"], 3)
+        with self.assertRaises(train.InitError):
+            train.init_from_onnx(model.build("full"), out, "full")
+        bad = os.path.join(self.tmp, "bad.onnx")
+        with open(bad, "wb") as f:
+            f.write(b"not a model")
+        with self.assertRaises(train.InitError):
+            train.init_from_onnx(model.build("half"), bad, "half")
+
     def test_fixture_matches_its_model_and_refuses_another(self):
         run = os.path.join(self.tmp, "run")
         self.run_train(run, 2)

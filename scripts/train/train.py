@@ -43,6 +43,12 @@ def parse_args(argv=None):
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--run-dir", required=True, help="log.jsonl and checkpoints/ go here")
     a.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoints/last.pt")
+    a.add_argument(
+        "--init-onnx",
+        metavar="FILE",
+        help="start a new run from the weights of an exported model (e.g. models/minnav_flow.onnx) "
+        "at the step its metadata names; Adam's state starts afresh",
+    )
     a.add_argument("--log-every", type=int, default=50)
     a.add_argument("--val-every", type=int, default=1000)
     a.add_argument("--val-count", type=int, default=200, help="validation pairs used (first N of the split)")
@@ -55,6 +61,8 @@ def parse_args(argv=None):
             a.error(f"--{name} {v} must be a positive multiple of {SIZE_MULTIPLE}")
     if args.batch <= 0 or args.steps <= 0 or args.threads <= 0:
         a.error("--batch, --steps and --threads must be positive")
+    if args.resume and args.init_onnx:
+        a.error("--resume and --init-onnx exclude each other: --resume continues RUN_DIR's own checkpoint")
     return args
 
 
@@ -62,6 +70,45 @@ def save_atomic(obj, path):
     tmp = path + ".tmp"
     torch.save(obj, tmp)
     os.replace(tmp, path)
+
+
+class InitError(Exception):
+    pass
+
+
+@torch.no_grad()
+def init_from_onnx(net, path, variant):
+    """Load the weights of a model written by export.py into `net`; returns the training step
+    its metadata records. The exporter names each initializer `net.<state_dict key>`."""
+    try:
+        import onnx
+        from onnx import numpy_helper
+    except ImportError as e:
+        raise InitError(f"--init-onnx needs the onnx package ({e}): run scripts/train/setup.sh")
+    try:
+        model = onnx.load(path)
+    except Exception as e:  # onnx raises several kinds for unreadable or non-ONNX files
+        raise InitError(f"cannot read {path} as an ONNX model: {e}")
+    meta = {p.key: p.value for p in model.metadata_props}
+    if meta.get("minnav.variant") != variant:
+        raise InitError(f"{path} holds variant {meta.get('minnav.variant')!r}, not {variant!r}: pass --variant to match")
+    weights = {
+        i.name.removeprefix("net."): torch.from_numpy(numpy_helper.to_array(i).copy())
+        for i in model.graph.initializer
+        if i.name.startswith("net.")
+    }
+    own = net.state_dict()
+    missing = sorted(set(own) - set(weights))
+    if missing:
+        raise InitError(f"{path} lacks {len(missing)} weights of the network (first: {missing[0]}): was it written by export.py?")
+    for k, v in own.items():
+        if weights[k].shape != v.shape:
+            raise InitError(f"{path}: {k} has shape {tuple(weights[k].shape)}, the network {tuple(v.shape)}")
+        v.copy_(weights[k])
+    try:
+        return int(meta.get("minnav.train_steps", "0"))
+    except ValueError:
+        raise InitError(f"{path}: metadata minnav.train_steps {meta['minnav.train_steps']!r} is not a step count")
 
 
 @torch.no_grad()
@@ -111,6 +158,12 @@ def main(argv=None):
         print(f"resumed from {last_path} at step {step} (best val EPE {best_epe:.4f})", flush=True)
     elif os.path.exists(last_path):
         sys.exit(f"error: {last_path} exists: pass --resume to continue it, or choose another --run-dir")
+    elif args.init_onnx:
+        try:
+            step = init_from_onnx(net, args.init_onnx, args.variant)
+        except InitError as e:
+            sys.exit(f"error: {e}")
+        print(f"initialised from {args.init_onnx} (step {step}); Adam starts afresh", flush=True)
 
     try:
         train = load_split(args.data, "train", args.train_limit)

@@ -30,6 +30,22 @@ pub struct FlowField {
 }
 
 impl FlowField {
+    /// A `width` x `height` field, valid at `t` over `dt_s`, with the same flow `(u, v)` and
+    /// sigma everywhere.
+    pub fn uniform(width: usize, height: usize, t: f64, dt_s: f64, (u, v): (f32, f32), sigma: f32) -> Self {
+        let n = width * height;
+        Self {
+            width,
+            height,
+            t,
+            dt_s,
+            u: vec![u; n],
+            v: vec![v; n],
+            sigma_u: vec![sigma; n],
+            sigma_v: vec![sigma; n],
+        }
+    }
+
     pub fn magnitude(&self, i: usize) -> f32 {
         self.u[i].hypot(self.v[i])
     }

@@ -59,6 +59,93 @@ fn independent_at(flow: &FlowField, k: &Intrinsics, vc: &nalgebra::Vector3<f64>,
     [u - along * ex, v - along * ey]
 }
 
+/// Beyond this, an excess stretch is a flow discontinuity, not an object (1/s).
+const MAX_LOOMING_PER_S: f64 = 20.0;
+
+/// Pixels whose flow stretches differently from any static surface at the depth that flow
+/// gives: an object thrown straight at the camera, whose image barely moves while it grows (it
+/// stretches more), or one whose image runs along the static epipolar direction faster than
+/// its size changes (less). Neither makes flow across that direction, so [`candidate`]'s
+/// first test misses both.
+///
+/// With the rotation removed, a static surface's flow is d = a(x) rho(x) with
+/// a = x T_z - T_xy and rho = 1 / (Z - T_z) (paper Eq. 1 over one interval of translation
+/// T), so its Jacobian is J = T_z rho I + a grad(rho)^T: across the epipolar direction
+/// (n perpendicular to a) it stretches by exactly n^T J n = T_z rho, whatever the slant,
+/// and rho = a . d / |a|^2. An object closing at speed V_c from Z stretches by V_c dt / Z in
+/// every direction. The excess n^T J n - T_z rho, per second, counts where its size exceeds
+/// `min_looming_per_s`. The Jacobian is taken by central differences, only where the 3 x 3
+/// neighbourhood is certain (the rim of a moving object is not) and the field is smooth (a
+/// step in it is no stretch). With the camera almost still (no static surface within 0.15 m
+/// could stretch that fast) the stretch is the mean of both directions; where the translation
+/// makes almost no flow (the focus of expansion) nothing is decided.
+pub fn looming(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, rot: &Derotator, cfg: &DetectorConfig) -> Vec<bool> {
+    if cfg.min_looming_per_s <= 0.0 {
+        return vec![false; flow.width * flow.height];
+    }
+    looming_rate(flow, k, ego, rot, cfg)
+        .iter()
+        .map(|s| s.abs() > cfg.min_looming_per_s && s.abs() < MAX_LOOMING_PER_S)
+        .collect()
+}
+
+/// The excess stretch of [`looming`] per pixel, 1/s (positive: growing faster than a static
+/// surface could); NaN where it is not decided.
+pub fn looming_rate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, rot: &Derotator, cfg: &DetectorConfig) -> Vec<f64> {
+    let (w, h) = (flow.width, flow.height);
+    let mut out = vec![f64::NAN; w * h];
+    if w < 3 || h < 3 {
+        return out;
+    }
+    let tr = ego.velocity_cam_m_s * flow.dt_s;
+    if !tr.iter().all(|v| v.is_finite()) {
+        return out;
+    }
+    let certain: Vec<bool> = (0..w * h).map(|i| flow.sigma(i) <= cfg.min_sigma_px as f32).collect();
+    let d: Vec<[f64; 2]> = (0..w * h)
+        .map(|i| rot.apply((i % w) as f64 + 0.5, (i / w) as f64 + 0.5, flow.u[i] as f64, flow.v[i] as f64))
+        .collect();
+    let still = tr.norm() <= 0.15 * cfg.min_looming_per_s * flow.dt_s;
+    // Normalised units: x = pixel / f, so du/dx (pixels over pixels) needs the f ratio.
+    let (ryx, rxy) = (k.fy / k.fx, k.fx / k.fy);
+    for r in 1..h - 1 {
+        for c in 1..w - 1 {
+            let i = r * w + c;
+            if !(r - 1..=r + 1).all(|rr| certain[rr * w + c - 1..=rr * w + c + 1].iter().all(|b| *b)) {
+                continue;
+            }
+            let (xm, xp, ym, yp) = (d[i - 1], d[i + 1], d[i - w], d[i + w]);
+            // A step in the flow (a depth edge the uncertainty missed) is no stretch: the
+            // one-sided differences of a smooth field agree.
+            let smooth = |m: f64, o: f64, p: f64| ((p - o) - (o - m)).abs() <= 0.5 * (p - o).abs().max((o - m).abs()) + 0.02;
+            if !(0..2).all(|j| smooth(xm[j], d[i][j], xp[j]) && smooth(ym[j], d[i][j], yp[j])) {
+                continue;
+            }
+            let jxx = 0.5 * (xp[0] - xm[0]);
+            let jyy = 0.5 * (yp[1] - ym[1]);
+            let jxy = 0.5 * (yp[0] - ym[0]) * ryx;
+            let jyx = 0.5 * (xp[1] - xm[1]) * rxy;
+            let s = if still {
+                0.5 * (jxx + jyy)
+            } else {
+                let x = k.normalise(c as f64 + 0.5, r as f64 + 0.5);
+                let a = Vector2::new(x.x * tr.z - tr.x, x.y * tr.z - tr.y);
+                let na = a.norm();
+                if na * k.fx < 0.1 {
+                    continue;
+                }
+                let n = Vector2::new(-a.y, a.x) / na;
+                let dn = Vector2::new(d[i][0] / k.fx, d[i][1] / k.fy);
+                let rho = (a.dot(&dn) / (na * na)).max(0.0);
+                let stretch = n.x * (jxx * n.x + jxy * n.y) + n.y * (jyx * n.x + jyy * n.y);
+                stretch - tr.z * rho
+            };
+            out[i] = s / flow.dt_s;
+        }
+    }
+    out
+}
+
 pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Option<Candidate> {
     let (w, h) = (flow.width, flow.height);
     let thresh_px = cfg.min_flow_rad_s * k.fx * flow.dt_s;
@@ -68,12 +155,17 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
         .map(|i| independent_at(flow, k, &ego.velocity_cam_m_s, &rot, i))
         .collect();
     let thresh2 = thresh_px * thresh_px;
+    let loom = looming(flow, k, ego, &rot, cfg);
+    let n_loom = loom.iter().filter(|b| **b).count();
+    if n_loom > 0 {
+        tracing::trace!(t = flow.t, pixels = n_loom, "looming");
+    }
     let hot: Vec<bool> = (0..w * h)
         .map(|i| {
             let (c, r) = (i % w, i / w);
             let inside = c >= border && r >= border && c + border < w && r + border < h;
             let [a, b] = indep[i];
-            inside && a * a + b * b > thresh2 && flow.sigma(i) > cfg.min_sigma_px as f32
+            inside && (loom[i] || (a * a + b * b > thresh2 && flow.sigma(i) > cfg.min_sigma_px as f32))
         })
         .collect();
     // Connected components (8-neighbour flood fill) on the hot mask.
@@ -284,5 +376,96 @@ mod tests {
         let mut f = flow_with_blob(0.0, None);
         f.sigma_u.iter_mut().for_each(|s| *s = 3.0);
         assert!(candidate(&f, &k, &EGO, &cfg.detector).is_none());
+    }
+
+    /// Exact flow over `dt` for a camera translating at `v` (its own frame, no rotation)
+    /// through a scene given by `hit`: for a normalised ray, the point it meets and that
+    /// point's own velocity and an object id (2: moving). The moving object's rim gets sigma 3.
+    fn exact_flow(k: &Intrinsics, v: Vector3<f64>, dt: f64, hit: impl Fn(Vector2<f64>) -> (Vector3<f64>, Vector3<f64>, u32)) -> FlowField {
+        let (w, h) = (k.width, k.height);
+        let mut f = FlowField::uniform(w, h, 1.0, dt, (0.0, 0.0), 0.1);
+        let ids: Vec<u32> = (0..w * h)
+            .map(|i| {
+                let x = k.normalise((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                let (p, vel, id) = hit(x);
+                let q = p + (vel - v) * dt;
+                f.u[i] = ((q.x / q.z - x.x) * k.fx) as f32;
+                f.v[i] = ((q.y / q.z - x.y) * k.fy) as f32;
+                id
+            })
+            .collect();
+        // The rim of what moves (an occlusion boundary) is uncertain, as every flow source
+        // marks it.
+        for i in 0..w * h {
+            let (c, r) = (i % w, i / w);
+            let near: Vec<u32> = (r.saturating_sub(1)..(r + 2).min(h))
+                .flat_map(|rr| (c.saturating_sub(1)..(c + 2).min(w)).map(move |cc| rr * w + cc))
+                .map(|j| ids[j])
+                .collect();
+            if near.contains(&2) && near.iter().any(|id| *id != ids[i]) {
+                f.sigma_u[i] = 3.0;
+            }
+        }
+        f
+    }
+
+    /// A wall 4 m ahead, a floor 1 m below and a box face 1.2 m ahead on the left: static, with
+    /// steps in depth (and flow) that are all certain. Id 0 far, 1 near.
+    fn static_scene(x: Vector2<f64>) -> (Vector3<f64>, Vector3<f64>, u32) {
+        let ray = Vector3::new(x.x, x.y, 1.0);
+        let mut z = 4.0;
+        let mut id = 0;
+        if x.y > 0.0 && 1.0 / x.y < z {
+            z = 1.0 / x.y;
+        }
+        if (-0.6..-0.2).contains(&x.x) && (-0.3..0.1).contains(&x.y) {
+            z = 1.2;
+            id = 1;
+        }
+        (ray * z, Vector3::zeros(), id)
+    }
+
+    #[test]
+    fn an_object_thrown_straight_at_the_camera_is_a_candidate_though_its_image_barely_moves() {
+        let cfg = Config::default_config().detector;
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        // Flying forward and a little right at 1 m/s.
+        let v = Vector3::new(0.3, 0.0, 1.0);
+        let ego = EgoMotion::translating(v);
+        let dt = 0.05;
+        // Static scenery alone, slanted floor and certain depth steps included: nothing.
+        let still_scene = exact_flow(&k, v, dt, static_scene);
+        let rate = looming_rate(&still_scene, &k, &ego, &ego.derotator(&k, dt), &cfg);
+        let worst = rate.iter().filter(|r| r.is_finite()).fold(0.0f64, |m, r| m.max(r.abs()));
+        assert!(
+            worst < 0.1 * cfg.min_looming_per_s,
+            "a static surface stretches as its depth says: {worst}"
+        );
+        assert!(candidate(&still_scene, &k, &ego, &cfg).is_none());
+        // A ball 0.15 m in radius, 2 m away up and right, flying at the camera at 4 m/s along
+        // its line of sight: its image stays put (its flow is as small as the scene's) but grows.
+        let centre = Vector3::new(0.5, -0.3, 2.0);
+        let ball_v = v - centre.normalize() * 4.0;
+        let radius = 0.15;
+        let scene = |x: Vector2<f64>| {
+            let ray = Vector3::new(x.x, x.y, 1.0).normalize();
+            let b = ray.dot(&centre);
+            let disc = b * b - (centre.norm_squared() - radius * radius);
+            if disc > 0.0 {
+                (ray * (b - disc.sqrt()), ball_v, 2)
+            } else {
+                static_scene(x)
+            }
+        };
+        let flow = exact_flow(&k, v, dt, scene);
+        let c = candidate(&flow, &k, &ego, &cfg).expect("the ball is a candidate");
+        let seen = centre.xy() / centre.z;
+        assert!((c.centre - seen).norm() < 0.05, "{:?} vs {seen:?}", c.centre);
+        // Without the stretch test it is missed: its flow across the epipolar lines is small.
+        let off = DetectorConfig {
+            min_looming_per_s: 0.0,
+            ..cfg.clone()
+        };
+        assert!(candidate(&flow, &k, &ego, &off).is_none());
     }
 }

@@ -20,6 +20,14 @@ pub struct EgoMotion {
 }
 
 impl EgoMotion {
+    /// A camera translating at `velocity_cam_m_s` (its own frame) without turning.
+    pub fn translating(velocity_cam_m_s: nalgebra::Vector3<f64>) -> Self {
+        Self {
+            velocity_cam_m_s,
+            omega_cam_rad_s: nalgebra::Vector3::zeros(),
+        }
+    }
+
     /// Pixel `(c, r)` displaced by `(du, dv)` pixels over `dt_s`, with the camera's rotation over
     /// that interval removed exactly (the second frame's ray turned back into the first frame's
     /// orientation): what is left is the translational displacement, in pixels.

@@ -81,16 +81,7 @@ mod tests {
     use crate::config::Config;
 
     fn zeros(w: usize, h: usize, dt: f64) -> FlowField {
-        FlowField {
-            width: w,
-            height: h,
-            t: 1.0,
-            dt_s: dt,
-            u: vec![0.0; w * h],
-            v: vec![0.0; w * h],
-            sigma_u: vec![0.05; w * h],
-            sigma_v: vec![0.05; w * h],
-        }
+        FlowField::uniform(w, h, 1.0, dt, (0.0, 0.0), 0.05)
     }
 
     /// Flow of a fronto-parallel plane at `z_m` for camera translation `v` (m/s), exact.
@@ -119,10 +110,7 @@ mod tests {
             Vector3::new(0.0, 0.0, 1.0),
             Vector3::new(0.3, 0.0, 1.0),
         ] {
-            let ego = EgoMotion {
-                velocity_cam_m_s: v,
-                omega_cam_rad_s: Vector3::zeros(),
-            };
+            let ego = EgoMotion::translating(v);
             let near = near_points(&plane_flow(&k, 1.2, v, 0.05), &k, &ego, &cfg, 1.5, &[]);
             assert!(near.points_cam.len() > 100, "{v:?}: {} points", near.points_cam.len());
             assert!(near.points_cam.iter().all(|p| (p[2] - 1.2).abs() < 1e-3), "{v:?}");
@@ -137,10 +125,7 @@ mod tests {
         let cfg = Config::default_config().memory;
         let k = Intrinsics::from_hfov(160, 120, 80.0);
         let v = Vector3::new(0.3, 0.0, 0.0);
-        let ego = EgoMotion {
-            velocity_cam_m_s: v,
-            omega_cam_rad_s: Vector3::zeros(),
-        };
+        let ego = EgoMotion::translating(v);
         // An object moving with the camera's motion (its flow points the other way).
         let mut f = plane_flow(&k, 1.0, v, 0.05);
         f.u.iter_mut().for_each(|u| *u = -*u);
@@ -151,10 +136,7 @@ mod tests {
         let f = plane_flow(&k, 1.0, v, 0.05);
         assert!(near_points(&f, &k, &ego, &cfg, 1.5, &[[0, 0, 159, 119]]).points_cam.is_empty());
         // Hovering: no parallax, no points.
-        let still = EgoMotion {
-            velocity_cam_m_s: Vector3::zeros(),
-            omega_cam_rad_s: Vector3::zeros(),
-        };
+        let still = EgoMotion::translating(Vector3::zeros());
         assert!(near_points(&zeros(160, 120, 0.05), &k, &still, &cfg, 1.5, &[])
             .points_cam
             .is_empty());

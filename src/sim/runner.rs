@@ -280,7 +280,7 @@ pub fn run_recorded(
                             omega_cam_rad_s: camera_angular_velocity(&prev.pose, &frame.pose, dtf),
                         };
                         if tracing::enabled!(tracing::Level::DEBUG) {
-                            debug_dynamic(&scene, prev, &flow, &intr, &ego);
+                            debug_dynamic(&scene, prev, &flow, &intr, &ego, &cfg.detector);
                         }
                         if let Some(rec) = rec {
                             rec.perception_input(FlowInput {
@@ -419,9 +419,13 @@ fn error_result(s: &Scenario, m: Method, message: String) -> RunResult {
 }
 
 /// Debug log: how moving and static objects look to the detector (flow the static scene cannot
-/// explain, rad/s, and uncertainty), to tune its thresholds.
-fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion) {
+/// explain, rad/s, and uncertainty; the excess stretch of `detector::looming`, 1/s), to tune
+/// its thresholds.
+fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &crate::config::DetectorConfig) {
     let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
+    let rate = crate::perception::detector::looming_rate(flow, k, ego, &ego.derotator(k, flow.dt_s), cfg);
+    let (mut dyn_certain, mut dyn_loom, mut dyn_rated) = (0usize, 0usize, 0usize);
+    let (mut dyn_max_rate, mut dyn_min_rate, mut static_abs_rate) = (0f64, 0f64, Vec::new());
     for (i, &o) in frame.object.iter().enumerate() {
         if o == u16::MAX {
             continue;
@@ -429,6 +433,17 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics,
         let j = usize::from(scene.objects[o as usize].category == Category::Dynamic);
         let r = crate::perception::detector::independent_flow(flow, k, ego, i);
         let m = r[0].hypot(r[1]) / k.fx / flow.dt_s;
+        if j == 1 {
+            dyn_certain += usize::from(flow.sigma(i) <= cfg.min_sigma_px as f32);
+            dyn_loom += usize::from(rate[i].abs() > cfg.min_looming_per_s);
+            if rate[i].is_finite() {
+                dyn_rated += 1;
+                dyn_max_rate = dyn_max_rate.max(rate[i]);
+                dyn_min_rate = dyn_min_rate.min(rate[i]);
+            }
+        } else if rate[i].is_finite() {
+            static_abs_rate.push(rate[i].abs());
+        }
         let s = &mut stats[j];
         s.0 += 1;
         s.1 += m;
@@ -438,12 +453,20 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics,
         s.3 += flow.sigma(i) as f64;
     }
     let [st, dy] = stats;
+    static_abs_rate.sort_by(f64::total_cmp);
     tracing::debug!(
         t = frame.t,
         dyn_px = dy.0,
         dyn_mean_rad_s = dy.1 / dy.0.max(1) as f64,
         dyn_max_uncertain_rad_s = dy.2,
         static_max_uncertain_rad_s = st.2,
+        dyn_certain,
+        dyn_loom,
+        dyn_rated,
+        dyn_max_rate,
+        dyn_min_rate,
+        static_rate_p999 = static_abs_rate.get(static_abs_rate.len() * 999 / 1000).copied().unwrap_or(0.0),
+        static_rate_max = static_abs_rate.last().copied().unwrap_or(0.0),
         "detector view"
     );
 }
