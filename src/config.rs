@@ -275,6 +275,11 @@ pub struct DodgeConfig {
     /// Directions whose push keeps this far from the near points remembered (`[memory]`)
     /// come first (when none does, those that keep the most).
     pub memory_clearance_m: f64,
+    /// Backward part of a dodge per unit of its sideways part (1: 45 degrees back, 0: none);
+    /// the part along the heading is dropped first.
+    pub backward_share: f64,
+    /// A dodge backs off only this long after the last one that did.
+    pub backward_every_s: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -607,6 +612,8 @@ impl Config {
         nonneg("dodge.reaction_s", dg.reaction_s)?;
         range("dodge.max_blocked_fraction", dg.max_blocked_fraction, 0.0, 1.0)?;
         range("dodge.brake_fraction", dg.brake_fraction, 0.0, 1.0)?;
+        range("dodge.backward_share", dg.backward_share, 0.0, 2.0)?;
+        nonneg("dodge.backward_every_s", dg.backward_every_s)?;
         let sv = &self.supervisor;
         pos("supervisor.max_command_age_s", sv.max_command_age_s)?;
         pos("supervisor.max_speed_m_s", sv.max_speed_m_s)?;

@@ -44,6 +44,8 @@ pub struct Manoeuvre {
 pub struct DodgePlanner {
     cfg: DodgeConfig,
     active: Option<Manoeuvre>,
+    /// Start of the last manoeuvre that backed off.
+    last_backing: Option<f64>,
     /// Dodges started so far.
     pub count: u32,
 }
@@ -54,6 +56,7 @@ impl DodgePlanner {
             cfg,
             active: None,
             count: 0,
+            last_backing: None,
         }
     }
 
@@ -99,23 +102,37 @@ impl DodgePlanner {
                 }
             })
             .collect();
-        // The camera sees only ahead: no part of a dodge goes backward (a braking vehicle pitches
-        // up, and its camera's plane leans back).
+        // A braking vehicle pitches up and its camera's plane leans back: no part of a
+        // direction comes from that lean. Each direction is offered twice: first backing off
+        // (its part along the heading dropped, `backward_share` of its sideways part added
+        // backward), then without any backward part. A thrower aims where the vehicle would be
+        // had it kept its velocity, and backing off gives the object longer to pass; the way
+        // back is the way the vehicle came, and the remembered points below veto it where
+        // something is near (a gap wall just passed).
         let ahead = heading_to_ned(&Vector3::x(), state.yaw());
-        let in_view = |v: Vector3<f64>| {
-            let w = v - ahead * v.dot(&ahead).min(0.0);
-            if w.norm() > 1e-6 {
-                w.normalize()
-            } else {
-                v
-            }
+        let unit_or = |w: Vector3<f64>, v: Vector3<f64>| if w.norm() > 1e-6 { w.normalize() } else { v };
+        let forward_only = |v: Vector3<f64>| unit_or(v - ahead * v.dot(&ahead).min(0.0), v);
+        let backing = |v: Vector3<f64>| {
+            let side = v - ahead * v.dot(&ahead);
+            unit_or(side - ahead * (self.cfg.backward_share * side.norm()), v)
         };
-        let candidates: Vec<Vector3<f64>> = dirs.iter().map(|d| in_view(rot * Vector3::new(d.x, d.y, 0.0))).collect();
+        let in_camera: Vec<Vector3<f64>> = dirs.iter().map(|d| rot * Vector3::new(d.x, d.y, 0.0)).collect();
         // Directions whose part of the image is full of near (static) things come last.
-        let open: Vec<bool> = dirs
+        let sector_open: Vec<bool> = dirs
             .iter()
             .map(|d| blocked.is_none_or(|b| b[sector_of(d.x, d.y)] <= self.cfg.max_blocked_fraction))
             .collect();
+        let mut candidates: Vec<Vector3<f64>> = Vec::with_capacity(2 * dirs.len());
+        let mut open: Vec<bool> = Vec::with_capacity(2 * dirs.len());
+        // Backing off once more so soon would take the vehicle farther back than it has just
+        // come (and than the memory reaches).
+        let may_back = self.last_backing.is_none_or(|t| state.t - t >= self.cfg.backward_every_s);
+        if self.cfg.backward_share > 0.0 && may_back {
+            candidates.extend(in_camera.iter().map(|v| backing(*v)));
+            open.extend(&sector_open);
+        }
+        candidates.extend(in_camera.iter().map(|v| forward_only(*v)));
+        open.extend(&sector_open);
         // On the side away from the obstacle (within 90 degrees of the preferred direction),
         // the direction the autopilot pushes hardest in comes first: a thrown object comes from
         // ahead, any move across the line of sight leaves its path, and the largest push leaves
@@ -251,6 +268,9 @@ impl DodgePlanner {
             accel_ned: [a.x, a.y, a.z],
         });
         self.count += 1;
+        if direction.dot(&heading_to_ned(&Vector3::x(), state.yaw())) < -1e-3 {
+            self.last_backing = Some(now);
+        }
     }
 
     /// The dodge setpoint at `now`, or None when no manoeuvre is running.
@@ -289,6 +309,14 @@ mod tests {
         (state, fence)
     }
 
+    /// The default config with dodges that never back off.
+    fn sideways_only() -> DodgeConfig {
+        DodgeConfig {
+            backward_share: 0.0,
+            ..crate::config::Config::default_config().dodge
+        }
+    }
+
     #[test]
     fn dodges_across_the_motion_and_away_from_the_obstacle() {
         // Obstacle right of centre moving left: dodge vertically (across its motion).
@@ -303,8 +331,7 @@ mod tests {
 
     #[test]
     fn keeps_out_of_image_directions_full_of_near_things() {
-        use crate::config::Config;
-        let planner = DodgePlanner::new(Config::default_config().dodge);
+        let planner = DodgePlanner::new(sideways_only());
         let (state, fence) = hovering_north_in_open_space();
         let right = Vector2::new(1.0, 0.0);
         let motion = Vector2::new(0.0, 1.0);
@@ -322,9 +349,8 @@ mod tests {
 
     #[test]
     fn a_vertical_push_gives_way_to_a_sideways_one_and_none_goes_backward() {
-        use crate::config::Config;
         use nalgebra::UnitQuaternion;
-        let cfg = Config::default_config().dodge;
+        let cfg = sideways_only();
         let (mut state, fence) = hovering_north_in_open_space();
         let up = Vector2::new(0.0, -1.0);
         let motion = Vector2::new(-1.0, 0.0);
@@ -387,8 +413,7 @@ mod tests {
 
     #[test]
     fn a_threat_seen_while_the_manoeuvre_runs_does_not_push_again() {
-        use crate::config::Config;
-        let cfg = Config::default_config().dodge;
+        let cfg = sideways_only();
         let mut planner = DodgePlanner::new(cfg.clone());
         let (state, fence) = hovering_north_in_open_space();
         let threat = |t: f64, x: f64| Threat {
@@ -414,5 +439,54 @@ mod tests {
         planner.on_threat(after, &threat(after, 0.2), &state, &fence, None, None);
         assert_eq!(planner.count, 2);
         assert!(planner.active().expect("a second manoeuvre").direction_ned[1] < -0.9);
+    }
+
+    #[test]
+    fn a_dodge_backs_off_unless_it_just_did_or_something_is_remembered_behind() {
+        use crate::config::Config;
+        use crate::perception::memory::PointMemory;
+        let cfg = Config::default_config().dodge;
+        assert!(cfg.backward_share > 0.0);
+        let mut planner = DodgePlanner::new(cfg.clone());
+        let (mut state, fence) = hovering_north_in_open_space();
+        let threat = |t: f64| Threat {
+            t,
+            centre: Vector2::new(-0.2, 0.0),
+            image_velocity: Vector2::new(0.0, 1.0),
+            area_fraction: 0.01,
+            bbox_px: [0, 0, 1, 1],
+        };
+        // Obstacle on the left, moving down: right (east) and back (south), in the share asked.
+        planner.on_threat(0.0, &threat(0.0), &state, &fence, None, None);
+        let d = Vector3::from(planner.active().expect("a manoeuvre").direction_ned);
+        assert!(d.y > 0.5 && d.x < -0.5, "{d:?}");
+        assert!((-d.x / d.y - cfg.backward_share).abs() < 1e-6, "{d:?}");
+        // Once it is over, another threat soon after: sideways only.
+        let soon = cfg.duration_s + cfg.brake_s + 0.01;
+        assert!(soon < cfg.backward_every_s);
+        planner.command(soon);
+        state.t = soon;
+        planner.on_threat(soon, &threat(soon), &state, &fence, None, None);
+        let d = Vector3::from(planner.active().expect("a second manoeuvre").direction_ned);
+        assert!(d.y > 0.99 && d.x.abs() < 1e-6, "{d:?}");
+        // Long after, but with a wall remembered just behind: sideways again.
+        let later = soon + cfg.backward_every_s;
+        planner.command(later);
+        state.t = later;
+        let mut memory = PointMemory::default();
+        for y in -10..=10 {
+            for z in -10..=10 {
+                memory.insert(later, Point3::new(4.6, y as f64 * 0.1, -1.5 + z as f64 * 0.1));
+            }
+        }
+        planner.on_threat(later, &threat(later), &state, &fence, None, Some(&memory));
+        let d = Vector3::from(planner.active().expect("a third manoeuvre").direction_ned);
+        assert!(d.x > -1e-6 && d.y > 0.7, "{d:?}");
+        // And with nothing remembered, back off again.
+        let last = later + cfg.backward_every_s;
+        planner.command(last);
+        state.t = last;
+        planner.on_threat(last, &threat(last), &state, &fence, None, None);
+        assert!(planner.active().expect("a fourth").direction_ned[0] < -0.5);
     }
 }

@@ -76,7 +76,7 @@ const MAX_LOOMING_PER_S: f64 = 20.0;
 /// every direction. The excess n^T J n - T_z rho, per second, counts where its size exceeds
 /// `min_looming_per_s`. The Jacobian is taken by central differences, only where the 3 x 3
 /// neighbourhood is certain (the rim of a moving object is not) and the field is smooth (a
-/// step in it is no stretch). With the camera almost still (no static surface within 0.15 m
+/// step in it is no stretch). With the camera almost still (no static surface within 0.05 m
 /// could stretch that fast) the stretch is the mean of both directions; where the translation
 /// makes almost no flow (the focus of expansion) nothing is decided.
 pub fn looming(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, rot: &Derotator, cfg: &DetectorConfig) -> Vec<bool> {
@@ -105,7 +105,7 @@ pub fn looming_rate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, rot: &Der
     let d: Vec<[f64; 2]> = (0..w * h)
         .map(|i| rot.apply((i % w) as f64 + 0.5, (i / w) as f64 + 0.5, flow.u[i] as f64, flow.v[i] as f64))
         .collect();
-    let still = tr.norm() <= 0.15 * cfg.min_looming_per_s * flow.dt_s;
+    let still = tr.norm() <= 0.05 * cfg.min_looming_per_s * flow.dt_s;
     // Normalised units: x = pixel / f, so du/dx (pixels over pixels) needs the f ratio.
     let (ryx, rxy) = (k.fy / k.fx, k.fx / k.fy);
     for r in 1..h - 1 {
