@@ -48,7 +48,13 @@ pub fn independent_flow(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, i: us
 fn independent_at(flow: &FlowField, k: &Intrinsics, vc: &nalgebra::Vector3<f64>, rot: &Derotator, i: usize) -> [f64; 2] {
     let w = flow.width;
     let (c, r) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-    let [u, v] = rot.apply(c, r, flow.u[i] as f64, flow.v[i] as f64);
+    independent_of(k, vc, c, r, rot.apply(c, r, flow.u[i] as f64, flow.v[i] as f64))
+}
+
+/// The part of the derotated flow `[u, v]` at pixel centre `(c, r)` across the static
+/// epipolar direction.
+#[inline]
+fn independent_of(k: &Intrinsics, vc: &nalgebra::Vector3<f64>, c: f64, r: f64, [u, v]: [f64; 2]) -> [f64; 2] {
     let n = k.normalise(c, r);
     let (ex, ey) = (n.x * vc.z - vc.x, n.y * vc.z - vc.y);
     let el2 = ex * ex + ey * ey;
@@ -57,6 +63,14 @@ fn independent_at(flow: &FlowField, k: &Intrinsics, vc: &nalgebra::Vector3<f64>,
     }
     let along = (u * ex + v * ey) / el2;
     [u - along * ex, v - along * ey]
+}
+
+/// Every pixel's flow with the interval's rotation removed, pixels.
+pub fn derotated(flow: &FlowField, rot: &Derotator) -> Vec<[f64; 2]> {
+    let w = flow.width;
+    (0..w * flow.height)
+        .map(|i| rot.apply((i % w) as f64 + 0.5, (i / w) as f64 + 0.5, flow.u[i] as f64, flow.v[i] as f64))
+        .collect()
 }
 
 /// Beyond this, an excess stretch is a flow discontinuity, not an object (1/s).
@@ -79,11 +93,12 @@ const MAX_LOOMING_PER_S: f64 = 20.0;
 /// step in it is no stretch). With the camera almost still (no static surface within 0.05 m
 /// could stretch that fast) the stretch is the mean of both directions; where the translation
 /// makes almost no flow (the focus of expansion) nothing is decided.
-pub fn looming(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, rot: &Derotator, cfg: &DetectorConfig) -> Vec<bool> {
+/// `d`: the flow derotated ([`derotated`]).
+pub fn looming(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, d: &[[f64; 2]], cfg: &DetectorConfig) -> Vec<bool> {
     if cfg.min_looming_per_s <= 0.0 {
         return vec![false; flow.width * flow.height];
     }
-    looming_rate(flow, k, ego, rot, cfg)
+    looming_rate(flow, k, ego, d, cfg)
         .iter()
         .map(|s| s.abs() > cfg.min_looming_per_s && s.abs() < MAX_LOOMING_PER_S)
         .collect()
@@ -91,7 +106,7 @@ pub fn looming(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, rot: &Derotato
 
 /// The excess stretch of [`looming`] per pixel, 1/s (positive: growing faster than a static
 /// surface could); NaN where it is not decided.
-pub fn looming_rate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, rot: &Derotator, cfg: &DetectorConfig) -> Vec<f64> {
+pub fn looming_rate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, d: &[[f64; 2]], cfg: &DetectorConfig) -> Vec<f64> {
     let (w, h) = (flow.width, flow.height);
     let mut out = vec![f64::NAN; w * h];
     if w < 3 || h < 3 {
@@ -102,9 +117,6 @@ pub fn looming_rate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, rot: &Der
         return out;
     }
     let certain: Vec<bool> = (0..w * h).map(|i| flow.sigma(i) <= cfg.min_sigma_px as f32).collect();
-    let d: Vec<[f64; 2]> = (0..w * h)
-        .map(|i| rot.apply((i % w) as f64 + 0.5, (i / w) as f64 + 0.5, flow.u[i] as f64, flow.v[i] as f64))
-        .collect();
     let still = tr.norm() <= 0.05 * cfg.min_looming_per_s * flow.dt_s;
     // Normalised units: x = pixel / f, so du/dx (pixels over pixels) needs the f ratio.
     let (ryx, rxy) = (k.fy / k.fx, k.fx / k.fy);
@@ -150,15 +162,14 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
     let (w, h) = (flow.width, flow.height);
     let thresh_px = cfg.min_flow_rad_s * k.fx * flow.dt_s;
     let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
-    let rot = ego.derotator(k, flow.dt_s);
+    let d = derotated(flow, &ego.derotator(k, flow.dt_s));
     let indep: Vec<[f64; 2]> = (0..w * h)
-        .map(|i| independent_at(flow, k, &ego.velocity_cam_m_s, &rot, i))
+        .map(|i| independent_of(k, &ego.velocity_cam_m_s, (i % w) as f64 + 0.5, (i / w) as f64 + 0.5, d[i]))
         .collect();
     let thresh2 = thresh_px * thresh_px;
-    let loom = looming(flow, k, ego, &rot, cfg);
-    let n_loom = loom.iter().filter(|b| **b).count();
-    if n_loom > 0 {
-        tracing::trace!(t = flow.t, pixels = n_loom, "looming");
+    let loom = looming(flow, k, ego, &d, cfg);
+    if tracing::enabled!(tracing::Level::TRACE) {
+        tracing::trace!(t = flow.t, pixels = loom.iter().filter(|b| **b).count(), "looming");
     }
     let hot: Vec<bool> = (0..w * h)
         .map(|i| {
@@ -435,7 +446,7 @@ mod tests {
         let dt = 0.05;
         // Static scenery alone, slanted floor and certain depth steps included: nothing.
         let still_scene = exact_flow(&k, v, dt, static_scene);
-        let rate = looming_rate(&still_scene, &k, &ego, &ego.derotator(&k, dt), &cfg);
+        let rate = looming_rate(&still_scene, &k, &ego, &derotated(&still_scene, &ego.derotator(&k, dt)), &cfg);
         let worst = rate.iter().filter(|r| r.is_finite()).fold(0.0f64, |m, r| m.max(r.abs()));
         assert!(
             worst < 0.1 * cfg.min_looming_per_s,

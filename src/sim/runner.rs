@@ -423,7 +423,8 @@ fn error_result(s: &Scenario, m: Method, message: String) -> RunResult {
 /// its thresholds.
 fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &crate::config::DetectorConfig) {
     let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
-    let rate = crate::perception::detector::looming_rate(flow, k, ego, &ego.derotator(k, flow.dt_s), cfg);
+    let d = crate::perception::detector::derotated(flow, &ego.derotator(k, flow.dt_s));
+    let rate = crate::perception::detector::looming_rate(flow, k, ego, &d, cfg);
     let (mut dyn_certain, mut dyn_loom, mut dyn_rated) = (0usize, 0usize, 0usize);
     let (mut dyn_max_rate, mut dyn_min_rate, mut static_abs_rate) = (0f64, 0f64, Vec::new());
     for (i, &o) in frame.object.iter().enumerate() {
