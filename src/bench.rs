@@ -48,6 +48,13 @@ pub fn run_suite(cfg: &Config, seeds: std::ops::Range<u64>, methods: &[Method], 
         ProgressBar::hidden()
     };
     bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed} elapsed, eta {eta}  {msg}").expect("template"));
+    if threads > 1 {
+        // Each worker runs its own estimator: OpenCV's own thread pool on top would put more
+        // threads than cores on the machine.
+        if let Err(e) = opencv::core::set_num_threads(1) {
+            tracing::warn!("could not set OpenCV's thread count: {e}");
+        }
+    }
     std::thread::scope(|s| {
         for _ in 0..threads.max(1) {
             s.spawn(|| loop {

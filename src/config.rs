@@ -162,6 +162,9 @@ pub struct DetectorConfig {
     /// is a candidate too: the difference per second (for an object thrown straight at the
     /// camera, one over its time to contact). 0 turns the cue off.
     pub min_looming_per_s: f64,
+    /// The flow sources the looming cue is used with. It differentiates the flow, so it needs
+    /// flow whose errors are smooth: DIS's patch errors look like looming (docs/BENCHMARKS.md).
+    pub looming_flow_sources: Vec<crate::flow::FlowKind>,
 }
 
 /// MinNav's short memory of near static points (see `perception::memory`).
@@ -431,6 +434,16 @@ impl Config {
             source,
         })?;
         Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The configuration as used with flow from `flow`: the detector's looming cue is off
+    /// unless `detector.looming_flow_sources` lists it.
+    pub fn for_flow(&self, flow: crate::flow::FlowKind) -> Config {
+        let mut c = self.clone();
+        if !c.detector.looming_flow_sources.contains(&flow) {
+            c.detector.min_looming_per_s = 0.0;
+        }
+        c
     }
 
     /// The shipped defaults (`config/default.toml`, compiled in).
@@ -776,6 +789,26 @@ mod tests {
         let text = include_str!("../config/default.toml").replace("goal_action = \"hover\"", "goal_action = \"rtl\"");
         let e = Config::from_toml_str(&text, "x.toml").unwrap_err().to_string();
         assert!(e.contains("goal_action") || e.contains("rtl"), "{e}");
+    }
+
+    #[test]
+    fn the_looming_cue_is_used_only_with_the_flow_sources_listed() {
+        use crate::flow::FlowKind;
+        let c = Config::default_config();
+        assert!(c.detector.min_looming_per_s > 0.0);
+        assert_eq!(c.for_flow(FlowKind::Oracle).detector, c.detector);
+        assert_eq!(c.for_flow(FlowKind::Dis).detector.min_looming_per_s, 0.0);
+        // Nothing else changes.
+        let mut off = c.for_flow(FlowKind::Dis);
+        off.detector.min_looming_per_s = c.detector.min_looming_per_s;
+        assert_eq!(off, c);
+        let text =
+            include_str!("../config/default.toml").replace("looming_flow_sources = [\"oracle\"]", "looming_flow_sources = [\"dls\"]");
+        let e = Config::from_toml_str(&text, "x.toml").unwrap_err().to_string();
+        assert!(
+            e.contains("looming_flow_sources") && e.contains("dls") && e.contains("oracle"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -603,7 +603,12 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
     let k = cfg.fly.perception_downsample;
     let inf = spawn_inference(est, k, frames.clone(), tx);
     let intr = Intrinsics::from_hfov(cfg.camera.width_px / k, cfg.camera.height_px / k, cfg.camera.hfov_deg);
-    let mut ctl = Controller::new(cfg, intr, anchor_along_heading(cfg), epoch.elapsed().as_secs_f64());
+    let mut ctl = Controller::new(
+        &cfg.for_flow(cfg.fly.flow),
+        intr,
+        anchor_along_heading(cfg),
+        epoch.elapsed().as_secs_f64(),
+    );
     if let Some(rec) = rec {
         ctl.record_to(rec, cfg.fly.flow);
     }

@@ -161,7 +161,7 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
     let (tx, mut rx) = tokio::sync::mpsc::channel(1);
     // Rendered at the perception resolution already.
     let inf = spawn_inference(est, 1, frames.clone(), tx);
-    let mut ctl = Controller::new(cfg, intr, anchor, epoch.elapsed().as_secs_f64());
+    let mut ctl = Controller::new(&cfg.for_flow(opts.flow), intr, anchor, epoch.elapsed().as_secs_f64());
     if let Some(rec) = rec {
         ctl.record_to(rec, opts.flow);
     }

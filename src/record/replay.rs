@@ -160,8 +160,8 @@ pub fn setup(rec: &Recording) -> Result<(PilotSetup, Metadata), ReplayError> {
 /// percepts and decisions) there.
 pub fn replay(rec: &Recording, cfg: &Config, out: Option<&RecordHandle>) -> Result<ReplayReport, ReplayError> {
     let (setup, metadata) = setup(rec)?;
-    let explore = match setup.method {
-        Method::MinNav { explore, .. } => explore,
+    let (flow, explore) = match setup.method {
+        Method::MinNav { flow, explore } => (flow, explore),
         Method::DepthBaseline => return Err(ReplayError::DepthBaseline { path: rec.path.clone() }),
     };
     let recorded_config = metadata.get("minnav").and_then(|m| m.get("config"));
@@ -175,7 +175,7 @@ pub fn replay(rec: &Recording, cfg: &Config, out: Option<&RecordHandle>) -> Resu
             out.metadata(name, entries.clone());
         }
     }
-    let mut pilot = Pilot::minnav(cfg, setup.goal, setup.fence, explore, setup.t0);
+    let mut pilot = Pilot::minnav(&cfg.for_flow(flow), setup.goal, setup.fence, explore, setup.t0);
     let mut state: Option<VehicleState> = None;
     let mut replayed: VecDeque<Percept> = VecDeque::new();
     let mut error: Option<ReplayError> = None;

@@ -199,7 +199,7 @@ pub fn run_recorded(
                 Ok(e) => estimator = Some(e),
                 Err(e) => return error_result(scenario, method, e.to_string()),
             }
-            Pilot::minnav(cfg, goal, fence, explore, 0.0)
+            Pilot::minnav(&cfg.for_flow(flow), goal, fence, explore, 0.0)
         }
         Method::DepthBaseline => Pilot::depth_baseline(cfg, goal, fence),
     };

@@ -465,9 +465,20 @@ fn hash3(x: i64, y: i64, z: i64, seed: u64) -> f64 {
     (h >> 11) as f64 / (1u64 << 53) as f64
 }
 
+/// `v.floor()` as an integer, for |v| < 2^62 (texture coordinates): without SSE4.1, `floor`
+/// is a library call, and the textures take most of a rendered frame.
+fn floor_i64(v: f64) -> i64 {
+    let i = v as i64;
+    if (i as f64) > v {
+        i - 1
+    } else {
+        i
+    }
+}
+
 fn value_noise(p: Vector3<f64>, seed: u64) -> f64 {
-    let f = p.map(f64::floor);
-    let (ix, iy, iz) = (f.x as i64, f.y as i64, f.z as i64);
+    let (ix, iy, iz) = (floor_i64(p.x), floor_i64(p.y), floor_i64(p.z));
+    let f = Vector3::new(ix as f64, iy as f64, iz as f64);
     let t = p - f;
     let s = t.map(|v| v * v * (3.0 - 2.0 * v));
     let mut acc = 0.0;
@@ -520,7 +531,11 @@ impl Texture {
             Texture::Moss => 0.5 * fractal(local, 2.0, 4, seed) + 0.5 * fractal(local, 5.0, 2, seed ^ 9),
             Texture::Grass => fractal(local, 2.0, 5, seed),
             Texture::Net => {
-                let g = |a: f64| ((a * 4.0).rem_euclid(1.0) - 0.5).abs() < 0.12;
+                // The fractional part (`rem_euclid(1.0)` is a library call too).
+                let g = |a: f64| {
+                    let x = a * 4.0;
+                    (x - floor_i64(x) as f64 - 0.5).abs() < 0.12
+                };
                 let line = g(local.x) || g(local.y) || g(local.z);
                 0.55 * fractal(local, 1.5, 4, seed) + if line { 0.35 } else { 0.0 }
             }
@@ -542,6 +557,26 @@ impl Texture {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_texture_floor_is_floor() {
+        for v in [
+            -3.5,
+            -3.0,
+            -2.999_999,
+            -0.5,
+            -1e-12,
+            0.0,
+            1e-12,
+            0.5,
+            2.0,
+            2.000_001,
+            1e12 + 0.5,
+            -1e12 - 0.5,
+        ] {
+            assert_eq!(floor_i64(v) as f64, v.floor(), "{v}");
+        }
+    }
 
     #[test]
     fn throws_come_from_in_front_of_the_vehicle() {
