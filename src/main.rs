@@ -377,6 +377,12 @@ fn main() -> Result<()> {
             json,
             rec,
         } => {
+            if !plot.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg")) {
+                anyhow::bail!(
+                    "--plot {}: the trajectory plot is written as SVG; give a file name ending in .svg",
+                    plot.display()
+                );
+            }
             let sc = match scenario {
                 Some(p) => Scenario::load(&p)?,
                 None => Scenario::generate(seed),

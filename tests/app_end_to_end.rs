@@ -367,3 +367,15 @@ fn fly_through_heartbeat_loss_then_reboot_never_rearms() {
     assert!(dbl.contains("armed false landed true"), "rebooted on the ground: {dbl}");
     assert!(dbl.contains("arm requests 1 "), "armed once, at the start: {dbl}");
 }
+
+#[test]
+fn sim_refuses_a_plot_name_it_would_not_write_as_named() {
+    let out = Command::new(BIN)
+        .args(["sim", "--seed", "0", "--plot"])
+        .arg(tmp("plot").join("trajectory.png"))
+        .output()
+        .expect("running minnav");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("--plot") && err.contains(".svg"), "{err}");
+}

@@ -151,7 +151,10 @@ impl DodgePlanner {
         ranked.sort_by(|a, b| key(&a.0).total_cmp(&key(&b.0)));
         let (candidates, mut open): (Vec<_>, Vec<bool>) = ranked.into_iter().unzip();
         if let Some(m) = memory.filter(|m| !m.is_empty()) {
-            let kept = self.clear_of(&candidates, state, m, self.cfg.memory_clearance_m);
+            // Backing off goes back the way the vehicle came, through what it has just passed
+            // (the hole in a wall): only where that keeps the full clearance.
+            let not_backing: Vec<bool> = candidates.iter().map(|c| c.dot(&ahead) >= -1e-3).collect();
+            let kept = self.clear_of_but(&candidates, &not_backing, state, m, self.cfg.memory_clearance_m);
             let both: Vec<bool> = open.iter().zip(&kept).map(|(o, k)| *o && *k).collect();
             open = if both.iter().any(|b| *b) { both } else { kept };
         }
@@ -164,6 +167,19 @@ impl DodgePlanner {
     /// obstacle), those that keep the most. Where the present speed carries the vehicle is the
     /// same for all of them, so only the push itself is compared.
     pub fn clear_of(&self, candidates: &[Vector3<f64>], state: &VehicleState, memory: &PointMemory, radius_m: f64) -> Vec<bool> {
+        self.clear_of_but(candidates, &vec![true; candidates.len()], state, memory, radius_m)
+    }
+
+    /// [`Self::clear_of`], where the candidates not `relaxable` count only if they keep
+    /// `radius_m` (never as the ones that keep the most).
+    fn clear_of_but(
+        &self,
+        candidates: &[Vector3<f64>],
+        relaxable: &[bool],
+        state: &VehicleState,
+        memory: &PointMemory,
+        radius_m: f64,
+    ) -> Vec<bool> {
         let clear: Vec<f64> = candidates
             .iter()
             .map(|c| {
@@ -172,8 +188,17 @@ impl DodgePlanner {
             })
             .collect();
         tracing::debug!(?clear, "dodge clearance from remembered points");
-        let best = clear.iter().copied().fold(0.0, f64::max);
-        clear.iter().map(|c| *c >= radius_m || *c >= best - 0.02).collect()
+        let best = clear
+            .iter()
+            .zip(relaxable)
+            .filter(|(_, r)| **r)
+            .map(|(c, _)| *c)
+            .fold(0.0, f64::max);
+        clear
+            .iter()
+            .zip(relaxable)
+            .map(|(c, r)| *c >= radius_m || (*r && *c >= best - 0.02))
+            .collect()
     }
 
     /// The path of a manoeuvre in `direction` (NED unit vector): where the present speed
@@ -213,12 +238,18 @@ impl DodgePlanner {
     }
 
     /// The first of `candidates` (in preference order, NED unit vectors) marked `open` whose
-    /// manoeuvre ends at least `boundary_margin_m` inside the geofence; else the first that
-    /// keeps the margin; if none does, the one ending deepest inside.
+    /// manoeuvre ends at least `boundary_margin_m` inside the geofence; else the first open one
+    /// that ends inside it; else the first that keeps the margin; if none does, the one ending
+    /// deepest inside.
     pub fn choose(&self, candidates: &[Vector3<f64>], open: &[bool], state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
         let margin = |v: &Vector3<f64>| fence.margin(&self.sweep(state, v).1);
         let keeps = |c: &Vector3<f64>| margin(c) >= self.cfg.boundary_margin_m;
         if let Some((c, _)) = candidates.iter().zip(open).find(|(c, o)| **o && keeps(c)) {
+            return *c;
+        }
+        // An open direction that ends inside the fence, if short of its margin, before one
+        // into what is seen or remembered.
+        if let Some((c, _)) = candidates.iter().zip(open).find(|(c, o)| **o && margin(c) >= 0.0) {
             return *c;
         }
         if let Some(c) = candidates.iter().find(|c| keeps(c)) {
@@ -488,5 +519,59 @@ mod tests {
         state.t = last;
         planner.on_threat(last, &threat(last), &state, &fence, None, None);
         assert!(planner.active().expect("a fourth").direction_ned[0] < -0.5);
+    }
+
+    #[test]
+    fn in_a_tight_spot_the_least_bad_direction_never_backs_off() {
+        use crate::config::Config;
+        use crate::perception::memory::PointMemory;
+        let cfg = Config::default_config().dodge;
+        let planner = DodgePlanner::new(cfg.clone());
+        let (state, fence) = hovering_north_in_open_space();
+        // In the hole of a wall just passed: its rim 0.25 m around, the wall ahead-facing half
+        // of a shell. Every direction comes nearer than memory_clearance_m; backing off (away
+        // from the rim's plane) least near, sideways through the rim nearest.
+        let mut memory = PointMemory::default();
+        let r = 0.25;
+        assert!(r < cfg.memory_clearance_m);
+        for i in 0..72 {
+            let a = (i as f64 * 5.0).to_radians();
+            for k in 0..4 {
+                let x = k as f64 * 0.05;
+                let rr = (r * r - x * x).max(0.0).sqrt();
+                memory.insert(0.0, state.position_ned_m + Vector3::new(x, rr * a.cos(), rr * a.sin()));
+            }
+        }
+        let back = |d: &Vector3<f64>| d.x < -1e-3;
+        // Without the memory, this threat gets a backing dodge.
+        let d = planner.plan_ned(Vector2::new(1.0, 0.0), &Vector2::new(0.0, 1.0), &state, &fence, None, None);
+        assert!(back(&d), "{d:?}");
+        // The backing directions keep the most from the rim...
+        let ahead = Vector3::x();
+        let side = Vector3::y();
+        let (backing, sideways) = ((side - ahead).normalize(), side);
+        let (c_back, c_side) = (
+            memory.clearance(&planner.sweep(&state, &backing).0, &planner.sweep(&state, &backing).1),
+            memory.clearance(&planner.sweep(&state, &sideways).0, &planner.sweep(&state, &sideways).1),
+        );
+        assert!(c_back > c_side + 0.02 && c_back < cfg.memory_clearance_m, "{c_back} {c_side}");
+        // ... but short of the clearance, the way back is no way out.
+        let d = planner.plan_ned(Vector2::new(1.0, 0.0), &Vector2::new(0.0, 1.0), &state, &fence, None, Some(&memory));
+        assert!(!back(&d), "{d:?}");
+    }
+
+    #[test]
+    fn an_open_direction_short_of_the_fence_margin_beats_one_into_what_is_near() {
+        let planner = DodgePlanner::new(crate::config::Config::default_config().dodge);
+        let (state, mut fence) = hovering_north_in_open_space();
+        let (east, west) = (Vector3::y(), -Vector3::y());
+        // Pushing east ends inside the fence but short of its margin.
+        let end = planner.sweep(&state, &east).1;
+        fence.max.y = end.y + 0.5 * planner.cfg.boundary_margin_m;
+        assert!(fence.margin(&end) > 0.0 && fence.margin(&end) < planner.cfg.boundary_margin_m);
+        assert_eq!(planner.choose(&[east, west], &[true, false], &state, &fence), east);
+        // Out of the fence, it does not.
+        fence.max.y = end.y - 0.1;
+        assert_eq!(planner.choose(&[east, west], &[true, false], &state, &fence), west);
     }
 }
