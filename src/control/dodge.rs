@@ -239,7 +239,7 @@ impl DodgePlanner {
 
     /// The first of `candidates` (in preference order, NED unit vectors) marked `open` whose
     /// manoeuvre ends at least `boundary_margin_m` inside the geofence; else the first open one
-    /// that ends inside it; else the first that keeps the margin; if none does, the one ending
+    /// that ends half that inside; else the first that keeps the margin; if none does, the one ending
     /// deepest inside.
     pub fn choose(&self, candidates: &[Vector3<f64>], open: &[bool], state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
         let margin = |v: &Vector3<f64>| fence.margin(&self.sweep(state, v).1);
@@ -247,9 +247,15 @@ impl DodgePlanner {
         if let Some((c, _)) = candidates.iter().zip(open).find(|(c, o)| **o && keeps(c)) {
             return *c;
         }
-        // An open direction that ends inside the fence, if short of its margin, before one
-        // into what is seen or remembered.
-        if let Some((c, _)) = candidates.iter().zip(open).find(|(c, o)| **o && margin(c) >= 0.0) {
+        // An open direction that ends inside half the fence margin, if short of all of it,
+        // before one into what is seen or remembered. (Any end inside the fence was not enough:
+        // the end is an estimate, and with DIS flow, whose noise leaves few directions open,
+        // dodges ran into the floor and ceiling nets.)
+        if let Some((c, _)) = candidates
+            .iter()
+            .zip(open)
+            .find(|(c, o)| **o && margin(c) >= 0.5 * self.cfg.boundary_margin_m)
+        {
             return *c;
         }
         if let Some(c) = candidates.iter().find(|c| keeps(c)) {
@@ -565,13 +571,14 @@ mod tests {
         let planner = DodgePlanner::new(crate::config::Config::default_config().dodge);
         let (state, mut fence) = hovering_north_in_open_space();
         let (east, west) = (Vector3::y(), -Vector3::y());
-        // Pushing east ends inside the fence but short of its margin.
+        // Pushing east ends inside the fence, short of its margin but by less than half.
         let end = planner.sweep(&state, &east).1;
-        fence.max.y = end.y + 0.5 * planner.cfg.boundary_margin_m;
-        assert!(fence.margin(&end) > 0.0 && fence.margin(&end) < planner.cfg.boundary_margin_m);
+        let m = planner.cfg.boundary_margin_m;
+        fence.max.y = end.y + 0.75 * m;
+        assert!(fence.margin(&end) > 0.5 * m && fence.margin(&end) < m);
         assert_eq!(planner.choose(&[east, west], &[true, false], &state, &fence), east);
-        // Out of the fence, it does not.
-        fence.max.y = end.y - 0.1;
+        // Nearer the fence than that (the push's end is only an estimate), it does not.
+        fence.max.y = end.y + 0.25 * m;
         assert_eq!(planner.choose(&[east, west], &[true, false], &state, &fence), west);
     }
 }
