@@ -30,6 +30,11 @@ pub fn image_direction(centre: &Vector2<f64>, motion: &Vector2<f64>) -> Vector2<
     }
 }
 
+/// Whether `direction` (local NED) has a part against the vehicle's heading.
+fn backs_off(direction: &Vector3<f64>, state: &VehicleState) -> bool {
+    direction.dot(&heading_to_ned(&Vector3::x(), state.yaw())) < -1e-3
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Manoeuvre {
     pub start: f64,
@@ -153,7 +158,7 @@ impl DodgePlanner {
         if let Some(m) = memory.filter(|m| !m.is_empty()) {
             // Backing off goes back the way the vehicle came, through what it has just passed
             // (the hole in a wall): only where that keeps the full clearance.
-            let not_backing: Vec<bool> = candidates.iter().map(|c| c.dot(&ahead) >= -1e-3).collect();
+            let not_backing: Vec<bool> = candidates.iter().map(|c| !backs_off(c, state)).collect();
             let kept = self.clear_of_but(&candidates, &not_backing, state, m, self.cfg.memory_clearance_m);
             let both: Vec<bool> = open.iter().zip(&kept).map(|(o, k)| *o && *k).collect();
             open = if both.iter().any(|b| *b) { both } else { kept };
@@ -239,8 +244,8 @@ impl DodgePlanner {
 
     /// The first of `candidates` (in preference order, NED unit vectors) marked `open` whose
     /// manoeuvre ends at least `boundary_margin_m` inside the geofence; else the first open one
-    /// that ends half that inside; else the first that keeps the margin; if none does, the one ending
-    /// deepest inside.
+    /// that ends half that inside; else the first that keeps the margin; if none does, the one
+    /// ending deepest inside.
     pub fn choose(&self, candidates: &[Vector3<f64>], open: &[bool], state: &VehicleState, fence: &Geofence) -> Vector3<f64> {
         let margin = |v: &Vector3<f64>| fence.margin(&self.sweep(state, v).1);
         let keeps = |c: &Vector3<f64>| margin(c) >= self.cfg.boundary_margin_m;
@@ -305,7 +310,7 @@ impl DodgePlanner {
             accel_ned: [a.x, a.y, a.z],
         });
         self.count += 1;
-        if direction.dot(&heading_to_ned(&Vector3::x(), state.yaw())) < -1e-3 {
+        if backs_off(&direction, state) {
             self.last_backing = Some(now);
         }
     }
@@ -556,10 +561,11 @@ mod tests {
         let ahead = Vector3::x();
         let side = Vector3::y();
         let (backing, sideways) = ((side - ahead).normalize(), side);
-        let (c_back, c_side) = (
-            memory.clearance(&planner.sweep(&state, &backing).0, &planner.sweep(&state, &backing).1),
-            memory.clearance(&planner.sweep(&state, &sideways).0, &planner.sweep(&state, &sideways).1),
-        );
+        let clearance = |d: &Vector3<f64>| {
+            let (carried, end) = planner.sweep(&state, d);
+            memory.clearance(&carried, &end)
+        };
+        let (c_back, c_side) = (clearance(&backing), clearance(&sideways));
         assert!(c_back > c_side + 0.02 && c_back < cfg.memory_clearance_m, "{c_back} {c_side}");
         // ... but short of the clearance, the way back is no way out.
         let d = planner.plan_ned(Vector2::new(1.0, 0.0), &Vector2::new(0.0, 1.0), &state, &fence, None, Some(&memory));
