@@ -75,7 +75,8 @@ impl DodgePlanner {
     /// before vertical) leading. The first whose image sector is open and whose manoeuvre ends
     /// inside the geofence margin wins. Reversing, toward the obstacle's side, comes last.
     /// With remembered near points, only directions whose push keeps `memory_clearance_m`
-    /// from them (or, when none does, those that keep the most) count as open.
+    /// from them (or, when none does, those that keep the most) count as open, and a direction
+    /// that backs off without keeping it is no candidate at all.
     pub fn plan_ned(
         &self,
         dir_img: Vector2<f64>,
@@ -154,13 +155,25 @@ impl DodgePlanner {
         };
         let mut ranked: Vec<(Vector3<f64>, bool)> = candidates.iter().copied().zip(open).collect();
         ranked.sort_by(|a, b| key(&a.0).total_cmp(&key(&b.0)));
-        let (candidates, mut open): (Vec<_>, Vec<bool>) = ranked.into_iter().unzip();
+        let (mut candidates, mut open): (Vec<_>, Vec<bool>) = ranked.into_iter().unzip();
         if let Some(m) = memory.filter(|m| !m.is_empty()) {
             // Backing off goes back the way the vehicle came, through what it has just passed
-            // (the hole in a wall): only where that keeps the full clearance.
+            // (the hole in a wall): only where that keeps the full clearance. Where it does
+            // not, it is no candidate at all, not even the last resort: the way back then runs
+            // into something known to be there (seeds 99 and 113: just through a hole, a
+            // fallback backed into the wall).
             let not_backing: Vec<bool> = candidates.iter().map(|c| !backs_off(c, state)).collect();
             let kept = self.clear_of_but(&candidates, &not_backing, state, m, self.cfg.memory_clearance_m);
-            let both: Vec<bool> = open.iter().zip(&kept).map(|(o, k)| *o && *k).collect();
+            let (mut left, mut kept_left) = (Vec::new(), Vec::new());
+            for (i, c) in candidates.iter().enumerate() {
+                if not_backing[i] || kept[i] {
+                    left.push((*c, open[i]));
+                    kept_left.push(kept[i]);
+                }
+            }
+            (candidates, open) = left.into_iter().unzip();
+            let both: Vec<bool> = open.iter().zip(&kept_left).map(|(o, k)| *o && *k).collect();
+            let kept = kept_left;
             open = if both.iter().any(|b| *b) { both } else { kept };
         }
         tracing::debug!(?candidates, ?open, ?blocked, "dodge candidates");
@@ -586,5 +599,34 @@ mod tests {
         // Nearer the fence than that (the push's end is only an estimate), it does not.
         fence.max.y = end.y + 0.25 * m;
         assert_eq!(planner.choose(&[east, west], &[true, false], &state, &fence), west);
+    }
+
+    #[test]
+    fn the_way_back_through_a_hole_just_passed_is_no_last_resort() {
+        use crate::config::Config;
+        use crate::perception::memory::PointMemory;
+        let planner = DodgePlanner::new(Config::default_config().dodge);
+        let (state, mut fence) = hovering_north_in_open_space();
+        // Boxed in sideways and vertically: no push keeps the fence margin, and one 45 degrees
+        // back, whose sideways part is the smallest, ends deepest inside.
+        let p = state.position_ned_m;
+        let h = 0.9;
+        fence.min = Point3::new(p.x - 10.0, p.y - h, p.z - h);
+        fence.max = Point3::new(p.x + 10.0, p.y + h, p.z + h);
+        let (centre, motion) = (Vector2::new(-0.2, 0.0), Vector2::new(0.0, 1.0));
+        let d = planner.plan_ned(image_direction(&centre, &motion), &motion, &state, &fence, None, None);
+        assert!(backs_off(&d, &state), "{d:?}");
+        // Just through the hole of a wall: its rim 0.3 m around, 0.1 m behind. Every way is
+        // near something, the way back through the rim too: not that one.
+        let mut memory = PointMemory::default();
+        for ring in 0..8 {
+            let r = 0.3 + 0.1 * ring as f64;
+            for i in 0..72 {
+                let (s, c) = (i as f64 * 5.0).to_radians().sin_cos();
+                memory.insert(0.0, p + Vector3::new(-0.1, r * c, r * s));
+            }
+        }
+        let d = planner.plan_ned(image_direction(&centre, &motion), &motion, &state, &fence, None, Some(&memory));
+        assert!(!backs_off(&d, &state), "{d:?}");
     }
 }

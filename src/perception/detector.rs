@@ -36,7 +36,6 @@ pub struct Candidate {
     pub bbox_px: [usize; 4],
 }
 
-/// Find the largest blob of high-flow, high-uncertainty pixels in one flow field.
 /// The flow at pixel `i` that the static scene cannot explain, pixels: gyro rotation removed,
 /// then the component along the static epipolar direction.
 pub fn independent_flow(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, i: usize) -> [f64; 2] {
@@ -158,6 +157,34 @@ pub fn looming_rate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, d: &[[f64
     out
 }
 
+/// `mask` grown by `radius` pixels (a square neighbourhood).
+fn dilate(mask: &[bool], w: usize, h: usize, radius: usize) -> Vec<bool> {
+    let mut rows = vec![false; w * h];
+    for r in 0..h {
+        for c in 0..w {
+            if mask[r * w + c] {
+                let (c0, c1) = (c.saturating_sub(radius), (c + radius).min(w - 1));
+                rows[r * w + c0..=r * w + c1].iter_mut().for_each(|b| *b = true);
+            }
+        }
+    }
+    let mut out = vec![false; w * h];
+    for r in 0..h {
+        for c in 0..w {
+            if rows[r * w + c] {
+                for rr in r.saturating_sub(radius)..=(r + radius).min(h - 1) {
+                    out[rr * w + c] = true;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The largest connected blob of moving-object pixels in one flow field: flow across the
+/// static epipolar direction over `min_flow_rad_s` where the flow is uncertain, looming
+/// pixels ([`looming`]) and the uncertain rim around those; None when it covers less than
+/// `min_area_fraction` of the image.
 pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Option<Candidate> {
     let (w, h) = (flow.width, flow.height);
     let thresh_px = cfg.min_flow_rad_s * k.fx * flow.dt_s;
@@ -171,12 +198,19 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
     if tracing::enabled!(tracing::Level::TRACE) {
         tracing::trace!(t = flow.t, pixels = loom.iter().filter(|b| **b).count(), "looming");
     }
+    // The uncertain rim of a looming object (within 2 px of a looming pixel) belongs to it. A
+    // ball a few metres off has only a few pixels whose 3 x 3 neighbourhood is certain, too few
+    // to be a candidate on their own, and on a collision course it makes little flow across
+    // the epipolar lines, so its rim fails the first test too (seeds 132 and 148: the threat
+    // was confirmed 0.35 and 0.4 s sooner with the rim).
+    let near_loom = dilate(&loom, w, h, 2);
     let hot: Vec<bool> = (0..w * h)
         .map(|i| {
             let (c, r) = (i % w, i / w);
             let inside = c >= border && r >= border && c + border < w && r + border < h;
             let [a, b] = indep[i];
-            inside && (loom[i] || (a * a + b * b > thresh2 && flow.sigma(i) > cfg.min_sigma_px as f32))
+            let uncertain = flow.sigma(i) > cfg.min_sigma_px as f32;
+            inside && (loom[i] || (uncertain && (near_loom[i] || a * a + b * b > thresh2)))
         })
         .collect();
     // Connected components (8-neighbour flood fill) on the hot mask.
@@ -436,6 +470,25 @@ mod tests {
         (ray * z, Vector3::zeros(), id)
     }
 
+    /// A ball (id 2) of `radius` at `centre` moving at `velocity` (camera frame) in front of
+    /// [`static_scene`].
+    fn ball_before_static_scene(
+        centre: Vector3<f64>,
+        velocity: Vector3<f64>,
+        radius: f64,
+    ) -> impl Fn(Vector2<f64>) -> (Vector3<f64>, Vector3<f64>, u32) {
+        move |x: Vector2<f64>| {
+            let ray = Vector3::new(x.x, x.y, 1.0).normalize();
+            let b = ray.dot(&centre);
+            let disc = b * b - (centre.norm_squared() - radius * radius);
+            if disc > 0.0 {
+                (ray * (b - disc.sqrt()), velocity, 2)
+            } else {
+                static_scene(x)
+            }
+        }
+    }
+
     #[test]
     fn an_object_thrown_straight_at_the_camera_is_a_candidate_though_its_image_barely_moves() {
         let cfg = Config::default_config().detector;
@@ -456,19 +509,7 @@ mod tests {
         // A ball 0.15 m in radius, 2 m away up and right, flying at the camera at 4 m/s along
         // its line of sight: its image stays put (its flow is as small as the scene's) but grows.
         let centre = Vector3::new(0.5, -0.3, 2.0);
-        let ball_v = v - centre.normalize() * 4.0;
-        let radius = 0.15;
-        let scene = |x: Vector2<f64>| {
-            let ray = Vector3::new(x.x, x.y, 1.0).normalize();
-            let b = ray.dot(&centre);
-            let disc = b * b - (centre.norm_squared() - radius * radius);
-            if disc > 0.0 {
-                (ray * (b - disc.sqrt()), ball_v, 2)
-            } else {
-                static_scene(x)
-            }
-        };
-        let flow = exact_flow(&k, v, dt, scene);
+        let flow = exact_flow(&k, v, dt, ball_before_static_scene(centre, v - centre.normalize() * 4.0, 0.15));
         let c = candidate(&flow, &k, &ego, &cfg).expect("the ball is a candidate");
         let seen = centre.xy() / centre.z;
         assert!((c.centre - seen).norm() < 0.05, "{:?} vs {seen:?}", c.centre);
@@ -478,5 +519,35 @@ mod tests {
             ..cfg.clone()
         };
         assert!(candidate(&flow, &k, &ego, &off).is_none());
+    }
+
+    #[test]
+    fn a_far_looming_object_counts_with_its_uncertain_rim() {
+        let cfg = Config::default_config().detector;
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let v = Vector3::new(0.0, 0.0, 1.0);
+        let ego = EgoMotion::translating(v);
+        let dt = 0.05;
+        // A ball 0.11 m in radius, 3 m away up and right, flying at the camera at 4 m/s: a few
+        // pixels across, its certain interior too small to be a candidate on its own.
+        let centre = Vector3::new(0.6, -0.6, 3.0);
+        let flow = exact_flow(&k, v, dt, ball_before_static_scene(centre, v - centre.normalize() * 4.0, 0.11));
+        let d = derotated(&flow, &ego.derotator(&k, dt));
+        let looming_px = looming(&flow, &k, &ego, &d, &cfg).iter().filter(|b| **b).count();
+        let min_px = cfg.min_area_fraction * (k.width * k.height) as f64;
+        assert!(looming_px > 0 && (looming_px as f64) < min_px, "{looming_px} looming pixels");
+        // Its flow across the epipolar lines is too small to find it either.
+        let off = DetectorConfig {
+            min_looming_per_s: 0.0,
+            ..cfg.clone()
+        };
+        assert!(candidate(&flow, &k, &ego, &off).is_none());
+        // With the uncertain rim around the looming pixels, it is one.
+        let hot = (0..k.width * k.height).filter(|i| flow.sigma(*i) > cfg.min_sigma_px as f32).count();
+        let c = candidate(&flow, &k, &ego, &cfg).unwrap_or_else(|| panic!("not a candidate: {looming_px} looming, {hot} uncertain"));
+        let seen = centre.xy() / centre.z;
+        assert!((c.centre - seen).norm() < 0.03, "{:?} vs {seen:?}", c.centre);
+        // The rim of a static depth step is not looming: nothing joins it.
+        assert!(candidate(&exact_flow(&k, v, dt, static_scene), &k, &ego, &cfg).is_none());
     }
 }
