@@ -160,21 +160,22 @@ impl DodgePlanner {
             // Backing off goes back the way the vehicle came, through what it has just passed
             // (the hole in a wall): only where that keeps the full clearance. Where it does
             // not, it is no candidate at all, not even the last resort: the way back then runs
-            // into something known to be there (seeds 99 and 113: just through a hole, a
+            // into something known to be there (seeds 113 and 126: just through a hole, a
             // fallback backed into the wall).
             let not_backing: Vec<bool> = candidates.iter().map(|c| !backs_off(c, state)).collect();
             let kept = self.clear_of_but(&candidates, &not_backing, state, m, self.cfg.memory_clearance_m);
-            let (mut left, mut kept_left) = (Vec::new(), Vec::new());
-            for (i, c) in candidates.iter().enumerate() {
-                if not_backing[i] || kept[i] {
-                    left.push((*c, open[i]));
-                    kept_left.push(kept[i]);
-                }
-            }
-            (candidates, open) = left.into_iter().unzip();
-            let both: Vec<bool> = open.iter().zip(&kept_left).map(|(o, k)| *o && *k).collect();
-            let kept = kept_left;
-            open = if both.iter().any(|b| *b) { both } else { kept };
+            // (candidate, sector open, kept), less the backing ones not kept.
+            let left: Vec<(Vector3<f64>, bool, bool)> = (0..candidates.len())
+                .filter(|i| not_backing[*i] || kept[*i])
+                .map(|i| (candidates[i], open[i], kept[i]))
+                .collect();
+            candidates = left.iter().map(|l| l.0).collect();
+            let both: Vec<bool> = left.iter().map(|l| l.1 && l.2).collect();
+            open = if both.contains(&true) {
+                both
+            } else {
+                left.iter().map(|l| l.2).collect()
+            };
         }
         tracing::debug!(?candidates, ?open, ?blocked, "dodge candidates");
         self.choose(&candidates, &open, state, fence)

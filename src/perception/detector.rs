@@ -203,14 +203,15 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
     // to be a candidate on their own, and on a collision course it makes little flow across
     // the epipolar lines, so its rim fails the first test too (seeds 132 and 148: the threat
     // was confirmed 0.35 and 0.4 s sooner with the rim).
-    let near_loom = dilate(&loom, w, h, 2);
+    let near_loom = loom.contains(&true).then(|| dilate(&loom, w, h, 2));
     let hot: Vec<bool> = (0..w * h)
         .map(|i| {
             let (c, r) = (i % w, i / w);
             let inside = c >= border && r >= border && c + border < w && r + border < h;
             let [a, b] = indep[i];
             let uncertain = flow.sigma(i) > cfg.min_sigma_px as f32;
-            inside && (loom[i] || (uncertain && (near_loom[i] || a * a + b * b > thresh2)))
+            let joins = near_loom.as_ref().is_some_and(|n| n[i]);
+            inside && (loom[i] || (uncertain && (joins || a * a + b * b > thresh2)))
         })
         .collect();
     // Connected components (8-neighbour flood fill) on the hot mask.
@@ -543,8 +544,9 @@ mod tests {
         };
         assert!(candidate(&flow, &k, &ego, &off).is_none());
         // With the uncertain rim around the looming pixels, it is one.
-        let hot = (0..k.width * k.height).filter(|i| flow.sigma(*i) > cfg.min_sigma_px as f32).count();
-        let c = candidate(&flow, &k, &ego, &cfg).unwrap_or_else(|| panic!("not a candidate: {looming_px} looming, {hot} uncertain"));
+        let uncertain = (0..k.width * k.height).filter(|i| flow.sigma(*i) > cfg.min_sigma_px as f32).count();
+        let c = candidate(&flow, &k, &ego, &cfg)
+            .unwrap_or_else(|| panic!("not a candidate: {looming_px} looming, {uncertain} uncertain pixels"));
         let seen = centre.xy() / centre.z;
         assert!((c.centre - seen).norm() < 0.03, "{:?} vs {seen:?}", c.centre);
         // The rim of a static depth step is not looming: nothing joins it.
