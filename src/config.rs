@@ -283,6 +283,12 @@ pub struct DodgeConfig {
     pub backward_share: f64,
     /// A dodge backs off only this long after the last one that did.
     pub backward_every_s: f64,
+    /// No new dodge starts this long after one did (at least `duration_s` + `brake_s`): what
+    /// is seen moving then is the same object passing.
+    pub refractory_s: f64,
+    /// A threat while the vehicle is within this of the plane of a near frame it is passing
+    /// (a hole in a wall): straight back the way it came (0: off).
+    pub frame_zone_m: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -627,6 +633,8 @@ impl Config {
         range("dodge.brake_fraction", dg.brake_fraction, 0.0, 1.0)?;
         range("dodge.backward_share", dg.backward_share, 0.0, 2.0)?;
         nonneg("dodge.backward_every_s", dg.backward_every_s)?;
+        nonneg("dodge.refractory_s", dg.refractory_s)?;
+        nonneg("dodge.frame_zone_m", dg.frame_zone_m)?;
         let sv = &self.supervisor;
         pos("supervisor.max_command_age_s", sv.max_command_age_s)?;
         pos("supervisor.max_speed_m_s", sv.max_speed_m_s)?;

@@ -51,6 +51,8 @@ pub struct DodgePlanner {
     active: Option<Manoeuvre>,
     /// Start of the last manoeuvre that backed off.
     last_backing: Option<f64>,
+    /// Start of the last manoeuvre.
+    last_start: Option<f64>,
     /// Dodges started so far.
     pub count: u32,
 }
@@ -62,6 +64,7 @@ impl DodgePlanner {
             active: None,
             count: 0,
             last_backing: None,
+            last_start: None,
         }
     }
 
@@ -77,6 +80,11 @@ impl DodgePlanner {
     /// With remembered near points, only directions whose push keeps `memory_clearance_m`
     /// from them (or, when none does, those that keep the most) count as open, and a direction
     /// that backs off without keeping it is no candidate at all.
+    ///
+    /// `frame_ahead_m`: passing a near frame (a hole in a wall), how far ahead its plane is.
+    /// Within `frame_zone_m` of it, the rim is all around and the dodge goes straight back the
+    /// way the vehicle came.
+    #[allow(clippy::too_many_arguments)]
     pub fn plan_ned(
         &self,
         dir_img: Vector2<f64>,
@@ -85,7 +93,13 @@ impl DodgePlanner {
         fence: &Geofence,
         blocked: Option<&[f64; SECTORS]>,
         memory: Option<&PointMemory>,
+        frame_ahead_m: Option<f64>,
     ) -> Vector3<f64> {
+        let ahead = heading_to_ned(&Vector3::x(), state.yaw());
+        if frame_ahead_m.is_some_and(|f| f.abs() <= self.cfg.frame_zone_m) {
+            tracing::debug!(?frame_ahead_m, "dodge in a frame: straight back");
+            return -ahead;
+        }
         let rot = state.pose().rot_world_from_camera();
         // Rotations of the preferred direction, the side that moves against the obstacle's
         // motion (toward where it came from) before the side that moves with it.
@@ -115,7 +129,6 @@ impl DodgePlanner {
         // had it kept its velocity, and backing off gives the object longer to pass; the way
         // back is the way the vehicle came, and the remembered points below veto it where
         // something is near (a gap wall just passed).
-        let ahead = heading_to_ned(&Vector3::x(), state.yaw());
         let unit_or = |w: Vector3<f64>, v: Vector3<f64>| if w.norm() > 1e-6 { w.normalize() } else { v };
         let forward_only = |v: Vector3<f64>| unit_or(v - ahead * v.dot(&ahead).min(0.0), v);
         let backing = |v: Vector3<f64>| {
@@ -286,9 +299,11 @@ impl DodgePlanner {
             .expect("at least one candidate")
     }
 
-    /// A new threat starts a manoeuvre unless one is running.
+    /// A new threat starts a manoeuvre unless one started less than `refractory_s` ago.
     /// `blocked`: the newest fraction of each image sector that is not free, if known.
-    /// `memory`: the near static points remembered, if any.
+    /// `memory`: the near static points remembered, if any. `frame_ahead_m`: see
+    /// [`Self::plan_ned`].
+    #[allow(clippy::too_many_arguments)]
     pub fn on_threat(
         &mut self,
         now: f64,
@@ -297,11 +312,16 @@ impl DodgePlanner {
         fence: &Geofence,
         blocked: Option<&[f64; SECTORS]>,
         memory: Option<&PointMemory>,
+        frame_ahead_m: Option<f64>,
     ) {
-        if self.active.is_some_and(|m| now - m.start < self.cfg.duration_s + self.cfg.brake_s) {
+        let refractory = self.cfg.refractory_s.max(self.cfg.duration_s + self.cfg.brake_s);
+        if self.last_start.is_some_and(|t| now - t < refractory) {
             // Pushing or braking: the vehicle lags its setpoints by a few tenths of a second,
             // so a second push (the obstacle is still in view as it passes) would add to the
             // first one's speed, and one in another direction would first have to undo it.
+            // Just after: what is seen moving is the object passing, and a second push goes
+            // sideways into space the camera has not seen (seeds 14, 16 and 28: into an
+            // obstacle beside the vehicle).
             return;
         }
         let d = self.plan_ned(
@@ -311,6 +331,7 @@ impl DodgePlanner {
             fence,
             blocked,
             memory,
+            frame_ahead_m,
         );
         self.start_ned(now, d, state);
     }
@@ -324,6 +345,7 @@ impl DodgePlanner {
             accel_ned: [a.x, a.y, a.z],
         });
         self.count += 1;
+        self.last_start = Some(now);
         if backs_off(&direction, state) {
             self.last_backing = Some(now);
         }
@@ -392,14 +414,14 @@ mod tests {
         let right = Vector2::new(1.0, 0.0);
         let motion = Vector2::new(0.0, 1.0);
         // Nothing known: straight to the right of the image, east for a north-facing camera.
-        let d = planner.plan_ned(right, &motion, &state, &fence, None, None);
+        let d = planner.plan_ned(right, &motion, &state, &fence, None, None, None);
         assert!(d.y > 0.99, "{d:?}");
         // The right of the image is full of near things: the nearest rotation that is not.
         let mut blocked = [0.0; SECTORS];
         blocked[sector_of(1.0, 0.0)] = 0.9;
-        let d = planner.plan_ned(right, &motion, &state, &fence, Some(&blocked), None);
+        let d = planner.plan_ned(right, &motion, &state, &fence, Some(&blocked), None, None);
         assert!(d.y > 0.5 && d.y < 0.8 && d.z.abs() > 0.5, "45 degrees off: {d:?}");
-        let d2 = planner.plan_ned(right, &motion, &state, &fence, Some(&[0.9; SECTORS]), None);
+        let d2 = planner.plan_ned(right, &motion, &state, &fence, Some(&[0.9; SECTORS]), None, None);
         assert!(d2.y > 0.99, "all blocked: the preferred direction after all: {d2:?}");
     }
 
@@ -415,7 +437,7 @@ mod tests {
             vertical_accel_m_s2: cfg.accel_m_s2,
             ..cfg.clone()
         });
-        let d = same.plan_ned(up, &motion, &state, &fence, None, None);
+        let d = same.plan_ned(up, &motion, &state, &fence, None, None, None);
         assert!(d.z < -0.99, "{d:?}");
         // Half as quick vertically: sideways (a quarter turn, still not toward the obstacle),
         // with the autopilot's whole push.
@@ -424,7 +446,7 @@ mod tests {
             ..cfg
         };
         let planner = DodgePlanner::new(cfg.clone());
-        let d = planner.plan_ned(up, &motion, &state, &fence, None, None);
+        let d = planner.plan_ned(up, &motion, &state, &fence, None, None, None);
         assert!(d.z.abs() < 1e-9 && d.y.abs() > 0.99, "{d:?}");
         assert!((planner.push_accel(&d).norm() - cfg.accel_m_s2).abs() < 1e-9);
         assert!(planner.push_accel(&-Vector3::z()).norm() < cfg.accel_m_s2);
@@ -432,7 +454,7 @@ mod tests {
         state.attitude = UnitQuaternion::from_euler_angles(0.0, 15f64.to_radians(), 0.0);
         let tilted_up = (state.pose().rot_world_from_camera() * Vector3::new(0.0, -1.0, 0.0)).x;
         assert!(tilted_up < -0.2, "the camera's up leans back: {tilted_up}");
-        let d = same.plan_ned(up, &motion, &state, &fence, None, None);
+        let d = same.plan_ned(up, &motion, &state, &fence, None, None, None);
         assert!(d.x.abs() < 1e-9 && d.z < -0.99, "{d:?}");
     }
 
@@ -468,7 +490,32 @@ mod tests {
     }
 
     #[test]
-    fn a_threat_seen_while_the_manoeuvre_runs_does_not_push_again() {
+    fn in_the_plane_of_a_hole_being_passed_the_dodge_goes_straight_back() {
+        let cfg = DodgeConfig {
+            frame_zone_m: 0.5,
+            ..crate::config::Config::default_config().dodge
+        };
+        let planner = DodgePlanner::new(cfg.clone());
+        let (state, fence) = hovering_north_in_open_space();
+        let (right, motion) = (Vector2::new(1.0, 0.0), Vector2::new(0.0, 1.0));
+        // Just before the wall's plane and just past it: back (south) the way it came.
+        for f in [0.4, -0.2] {
+            let d = planner.plan_ned(right, &motion, &state, &fence, None, None, Some(f));
+            assert!((d + Vector3::x()).norm() < 1e-9, "{f}: {d:?}");
+        }
+        // Farther from it, or not passing a frame: away from the obstacle, as ever.
+        for f in [Some(0.8), None] {
+            let d = planner.plan_ned(right, &motion, &state, &fence, None, None, f);
+            assert!(d.y > 0.5, "{f:?}: {d:?}");
+        }
+        // Off: never.
+        let off = DodgePlanner::new(DodgeConfig { frame_zone_m: 0.0, ..cfg });
+        let d = off.plan_ned(right, &motion, &state, &fence, None, None, Some(0.1));
+        assert!(d.y > 0.5, "{d:?}");
+    }
+
+    #[test]
+    fn a_threat_seen_while_the_manoeuvre_runs_or_just_after_does_not_push_again() {
         let cfg = sideways_only();
         let mut planner = DodgePlanner::new(cfg.clone());
         let (state, fence) = hovering_north_in_open_space();
@@ -480,19 +527,25 @@ mod tests {
             bbox_px: [0, 0, 1, 1],
         };
         // Obstacle on the left: push right (east for a north-facing camera).
-        planner.on_threat(0.0, &threat(0.0, -0.2), &state, &fence, None, None);
+        planner.on_threat(0.0, &threat(0.0, -0.2), &state, &fence, None, None, None);
         let first = planner.active().expect("a manoeuvre");
         assert!(first.direction_ned[1] > 0.9);
         // While braking, the obstacle passes to the right: no second push, no reversal.
         let braking = cfg.duration_s + 0.5 * cfg.brake_s;
         assert!(planner.command(braking).is_some_and(|sp| sp.accel_m_s2.is_none()), "braking");
-        planner.on_threat(braking, &threat(braking, 0.2), &state, &fence, None, None);
+        planner.on_threat(braking, &threat(braking, 0.2), &state, &fence, None, None, None);
         assert_eq!(planner.active(), Some(first));
         assert_eq!(planner.count, 1);
-        // Once it has ended, a new threat starts a new manoeuvre.
-        let after = cfg.duration_s + cfg.brake_s + 0.01;
-        assert!(planner.command(after).is_none());
-        planner.on_threat(after, &threat(after, 0.2), &state, &fence, None, None);
+        // Ended, but still within the refractory time: the same object passing, no new push.
+        let ended = cfg.duration_s + cfg.brake_s + 0.01;
+        assert!(ended < cfg.refractory_s);
+        assert!(planner.command(ended).is_none());
+        planner.on_threat(ended, &threat(ended, 0.2), &state, &fence, None, None, None);
+        assert_eq!(planner.count, 1);
+        assert!(planner.command(ended).is_none(), "hover, not a stale push");
+        // After it, a new threat starts a new manoeuvre.
+        let after = cfg.refractory_s;
+        planner.on_threat(after, &threat(after, 0.2), &state, &fence, None, None, None);
         assert_eq!(planner.count, 2);
         assert!(planner.active().expect("a second manoeuvre").direction_ned[1] < -0.9);
     }
@@ -513,16 +566,16 @@ mod tests {
             bbox_px: [0, 0, 1, 1],
         };
         // Obstacle on the left, moving down: right (east) and back (south), in the share asked.
-        planner.on_threat(0.0, &threat(0.0), &state, &fence, None, None);
+        planner.on_threat(0.0, &threat(0.0), &state, &fence, None, None, None);
         let d = Vector3::from(planner.active().expect("a manoeuvre").direction_ned);
         assert!(d.y > 0.5 && d.x < -0.5, "{d:?}");
         assert!((-d.x / d.y - cfg.backward_share).abs() < 1e-6, "{d:?}");
         // Once it is over, another threat soon after: sideways only.
-        let soon = cfg.duration_s + cfg.brake_s + 0.01;
+        let soon = cfg.refractory_s + 0.01;
         assert!(soon < cfg.backward_every_s);
         planner.command(soon);
         state.t = soon;
-        planner.on_threat(soon, &threat(soon), &state, &fence, None, None);
+        planner.on_threat(soon, &threat(soon), &state, &fence, None, None, None);
         let d = Vector3::from(planner.active().expect("a second manoeuvre").direction_ned);
         assert!(d.y > 0.99 && d.x.abs() < 1e-6, "{d:?}");
         // Long after, but with a wall remembered just behind: sideways again.
@@ -535,14 +588,14 @@ mod tests {
                 memory.insert(later, Point3::new(4.6, y as f64 * 0.1, -1.5 + z as f64 * 0.1));
             }
         }
-        planner.on_threat(later, &threat(later), &state, &fence, None, Some(&memory));
+        planner.on_threat(later, &threat(later), &state, &fence, None, Some(&memory), None);
         let d = Vector3::from(planner.active().expect("a third manoeuvre").direction_ned);
         assert!(d.x > -1e-6 && d.y > 0.7, "{d:?}");
         // And with nothing remembered, back off again.
         let last = later + cfg.backward_every_s;
         planner.command(last);
         state.t = last;
-        planner.on_threat(last, &threat(last), &state, &fence, None, None);
+        planner.on_threat(last, &threat(last), &state, &fence, None, None, None);
         assert!(planner.active().expect("a fourth").direction_ned[0] < -0.5);
     }
 
@@ -569,7 +622,7 @@ mod tests {
         }
         let back = |d: &Vector3<f64>| d.x < -1e-3;
         // Without the memory, this threat gets a backing dodge.
-        let d = planner.plan_ned(Vector2::new(1.0, 0.0), &Vector2::new(0.0, 1.0), &state, &fence, None, None);
+        let d = planner.plan_ned(Vector2::new(1.0, 0.0), &Vector2::new(0.0, 1.0), &state, &fence, None, None, None);
         assert!(back(&d), "{d:?}");
         // The backing directions keep the most from the rim...
         let ahead = Vector3::x();
@@ -582,7 +635,15 @@ mod tests {
         let (c_back, c_side) = (clearance(&backing), clearance(&sideways));
         assert!(c_back > c_side + 0.02 && c_back < cfg.memory_clearance_m, "{c_back} {c_side}");
         // ... but short of the clearance, the way back is no way out.
-        let d = planner.plan_ned(Vector2::new(1.0, 0.0), &Vector2::new(0.0, 1.0), &state, &fence, None, Some(&memory));
+        let d = planner.plan_ned(
+            Vector2::new(1.0, 0.0),
+            &Vector2::new(0.0, 1.0),
+            &state,
+            &fence,
+            None,
+            Some(&memory),
+            None,
+        );
         assert!(!back(&d), "{d:?}");
     }
 
@@ -615,7 +676,7 @@ mod tests {
         fence.min = Point3::new(p.x - 10.0, p.y - h, p.z - h);
         fence.max = Point3::new(p.x + 10.0, p.y + h, p.z + h);
         let (centre, motion) = (Vector2::new(-0.2, 0.0), Vector2::new(0.0, 1.0));
-        let d = planner.plan_ned(image_direction(&centre, &motion), &motion, &state, &fence, None, None);
+        let d = planner.plan_ned(image_direction(&centre, &motion), &motion, &state, &fence, None, None, None);
         assert!(backs_off(&d, &state), "{d:?}");
         // Just through the hole of a wall: its rim 0.3 m around, 0.1 m behind. Every way is
         // near something, the way back through the rim too: not that one.
@@ -627,7 +688,15 @@ mod tests {
                 memory.insert(0.0, p + Vector3::new(-0.1, r * c, r * s));
             }
         }
-        let d = planner.plan_ned(image_direction(&centre, &motion), &motion, &state, &fence, None, Some(&memory));
+        let d = planner.plan_ned(
+            image_direction(&centre, &motion),
+            &motion,
+            &state,
+            &fence,
+            None,
+            Some(&memory),
+            None,
+        );
         assert!(!backs_off(&d, &state), "{d:?}");
     }
 }

@@ -124,6 +124,17 @@ impl Navigator {
         self.last_err = None;
     }
 
+    /// In a forward move through a near frame (a hole in a wall, `forward_pass_depth_m`): how
+    /// far ahead along the heading the frame's plane still is (negative once past it).
+    pub fn frame_ahead_m(&self, state: &VehicleState) -> Option<f64> {
+        let Phase::Forward { start_ned, .. } = self.phase else {
+            return None;
+        };
+        let d = self.frame_depth_m.filter(|d| *d <= self.cfg.forward_pass_depth_m)?;
+        let heading = heading_to_ned(&Vector3::x(), state.yaw());
+        Some(d - (state.position_ned_m.coords - Vector3::from(start_ned)).dot(&heading))
+    }
+
     /// Whether free space found in flow valid at `t` is what the navigator is waiting for.
     fn wants_percept(&self, t: f64) -> bool {
         match self.phase {
@@ -587,6 +598,18 @@ mod tests {
                 (got - expected).abs() < 1e-9,
                 "depth {depth:?}: forward {got} m, expected {expected} m"
             );
+            // Only a move through a near frame knows where the frame's plane is, and it comes
+            // nearer as the vehicle moves on.
+            let mut moved = state(t, 0.0);
+            moved.position_ned_m.x += 1.0;
+            let ahead = (nav.frame_ahead_m(&state(t, 0.0)), nav.frame_ahead_m(&moved));
+            match depth.filter(|d| *d <= cfg.forward_pass_depth_m) {
+                Some(d) => assert!(
+                    ahead.0.is_some_and(|a| (a - d).abs() < 1e-9) && ahead.1.is_some_and(|a| (a - (d - 1.0)).abs() < 1e-9),
+                    "depth {d}: {ahead:?}"
+                ),
+                None => assert_eq!(ahead, (None, None), "depth {depth:?}"),
+            }
         }
     }
 

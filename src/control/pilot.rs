@@ -201,6 +201,10 @@ impl Pilot {
         }
         if let Some(th) = &percept.threat {
             let before = self.dodge.count;
+            let frame_ahead_m = match &self.planner {
+                Planner::MinNav(n) => n.frame_ahead_m(state),
+                Planner::Depth(_) => None,
+            };
             self.dodge.on_threat(
                 now,
                 th,
@@ -208,6 +212,7 @@ impl Pilot {
                 self.supervisor.fence(),
                 self.blocked_sectors.as_ref(),
                 Some(&self.memory),
+                frame_ahead_m,
             );
             dodged = self.dodge.count > before;
             if dodged {
