@@ -95,9 +95,11 @@ fn a_recorded_flight_replays_with_identical_decisions_and_survives_cuts() {
         let t = r.truncated.clone().unwrap_or_else(|| panic!("cut at {cut} not reported"));
         assert!(t.offset <= cut as u64);
         assert!(r.identical(), "cut at {cut}: {:?}", r.first_difference);
+        // A cut after the last message (in the summary section) loses none of them.
         assert!(
-            r.decisions >= last && r.decisions < steps,
-            "cut at {cut}: {} decisions",
+            r.decisions >= last && r.decisions <= steps,
+            "cut at {cut} of {}: {} decisions (before it {last}, in all {steps})",
+            bytes.len(),
             r.decisions
         );
         last = r.decisions;
