@@ -155,6 +155,11 @@ enum Cmd {
         /// With --kind mixed: share of 3-D pairs.
         #[arg(long, default_value_t = 0.5)]
         sim_fraction: f64,
+        /// Share of 3-D pairs with the closed loop's slow motion: hover or up to 0.4 m/s over one
+        /// frame interval, static flow mostly under a pixel (motion "creep" in the manifest). 0
+        /// keeps every other pair as it is
+        #[arg(long, default_value_t = 0.0)]
+        creep_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
         val_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
@@ -627,6 +632,7 @@ fn main() -> Result<()> {
             height,
             kind,
             sim_fraction,
+            creep_fraction,
             val_fraction,
             test_fraction,
             hfov_deg,
@@ -644,6 +650,7 @@ fn main() -> Result<()> {
                 test_fraction,
                 hfov_deg: hfov_deg.unwrap_or(cfg.camera.hfov_deg),
                 augment: !no_augment,
+                creep_fraction,
             };
             opts.validate()?;
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));

@@ -30,7 +30,13 @@ from model import SIZE_MULTIPLE, VARIANTS, build, count_params  # noqa: E402
 
 def parse_args(argv=None):
     a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    a.add_argument("--data", required=True, help="folder written by `minnav gen-data` (manifest.json inside)")
+    a.add_argument(
+        "--data",
+        required=True,
+        nargs="+",
+        help="folders written by `minnav gen-data` (manifest.json inside): training pairs from all, "
+        "validation pairs from the first",
+    )
     a.add_argument("--variant", choices=sorted(VARIANTS), default="half")
     a.add_argument("--width", type=int, default=256, help="training crop width (multiple of 16)")
     a.add_argument("--height", type=int, default=192, help="training crop height (multiple of 16)")
@@ -166,8 +172,8 @@ def main(argv=None):
         print(f"initialised from {args.init_onnx} (step {step}); Adam starts afresh", flush=True)
 
     try:
-        train = load_split(args.data, "train", args.train_limit)
-        val = load_split(args.data, "val", args.val_count)
+        train = [p for d in args.data for p in load_split(d, "train")][: args.train_limit]
+        val = load_split(args.data[0], "val", args.val_count)
         sampler = BatchSampler(
             train, args.batch, args.width, args.height, args.seed, args.max_flow if args.max_flow > 0 else None
         )
@@ -176,7 +182,7 @@ def main(argv=None):
     if sampler.skipped:
         print(f"skipped {sampler.skipped} training pairs smaller than {args.width}x{args.height}", flush=True)
     if not val:
-        sys.exit(f"error: {args.data} has no val pairs in its manifest: regenerate with a val split")
+        sys.exit(f"error: {args.data[0]} has no val pairs in its manifest: regenerate with a val split")
     print(
         f"variant {args.variant}: {count_params(net)} parameters; {len(sampler.samples)} training pairs, "
         f"{len(val)} val; crops {args.width}x{args.height}, batch {args.batch}, lr {args.lr}, "

@@ -89,6 +89,10 @@ pub struct GenOptions {
     pub hfov_deg: f64,
     /// Photometric augmentation and sensor noise (off: the clean renders, quantised).
     pub augment: bool,
+    /// Share of 3-D pairs with the closed loop's slow motion ([`scene3d::Move::Creep`]); the
+    /// others keep the pairs they have at 0.
+    #[serde(default)]
+    pub creep_fraction: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -108,7 +112,7 @@ pub struct PairEntry {
     pub id: String,
     pub generator: Generator,
     pub split: Split,
-    /// 3-D pairs: the ego-motion class (explore, align, forward, dodge, turn, random).
+    /// 3-D pairs: the ego-motion class (explore, align, forward, dodge, turn, random, creep).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub motion: Option<String>,
     /// Largest known flow magnitude, pixels.
@@ -165,6 +169,9 @@ impl GenOptions {
         if !(0.0..=1.0).contains(&self.sim_fraction) {
             return bad(format!("--sim-fraction {}", self.sim_fraction), "must lie in [0, 1]");
         }
+        if !(0.0..=1.0).contains(&self.creep_fraction) {
+            return bad(format!("--creep-fraction {}", self.creep_fraction), "must lie in [0, 1]");
+        }
         let (v, t) = (self.val_fraction, self.test_fraction);
         if !(v >= 0.0 && t >= 0.0 && v + t < 1.0) {
             return bad(
@@ -218,7 +225,9 @@ impl GenOptions {
             Generator::Sim => {
                 // Mostly point-sampled like the simulator's camera; some anti-aliased.
                 let ss = if rng.unit() < 0.3 { 2 } else { 1 };
-                let (s, m) = scene3d::sample(&mut rng, self.width, self.height, self.hfov_deg, ss);
+                // Its own stream: pairs that are not creep are those of creep_fraction 0.
+                let creep = self.creep_fraction > 0.0 && self.stream(index, 5).unit() < self.creep_fraction;
+                let (s, m) = scene3d::sample(&mut rng, self.width, self.height, self.hfov_deg, ss, creep);
                 motion = Some(format!("{m:?}").to_lowercase());
                 s
             }
@@ -368,6 +377,7 @@ mod tests {
             test_fraction: 0.1,
             hfov_deg: 80.0,
             augment: true,
+            creep_fraction: 0.0,
         }
     }
 
@@ -397,7 +407,7 @@ mod tests {
                 let mut rng = Rng::new(100 + seed);
                 let s = match g {
                     Generator::Chairs => chairs::sample(&mut rng, 128, 96, 2),
-                    Generator::Sim => scene3d::sample(&mut rng, 128, 96, 80.0, 2).0,
+                    Generator::Sim => scene3d::sample(&mut rng, 128, 96, 80.0, 2, false).0,
                 };
                 let w = warp(&s.frame2, &s, 1.0);
                 let wn = warp(&s.frame2, &s, -1.0);
@@ -490,5 +500,52 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("--val-fraction"), "{e}");
+        let e = GenOptions {
+            creep_fraction: 1.5,
+            ..opts(Kind::Sim, 1)
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("--creep-fraction"), "{e}");
+    }
+
+    #[test]
+    fn creep_pairs_have_sub_pixel_static_flow_and_leave_the_other_pairs_as_they_were() {
+        let base = opts(Kind::Sim, 40);
+        let with = GenOptions {
+            creep_fraction: 0.5,
+            ..base.clone()
+        };
+        let (mut creep, mut small, mut others_kept) = (0, 0, 0);
+        let mut median_other = Vec::new();
+        for i in 0..with.count {
+            let (s, _, _, e) = with.pair(i);
+            let mut m: Vec<f32> = (0..s.u.len())
+                .filter(|&j| crate::flow::flo::is_known(s.u[j], s.v[j]))
+                .map(|j| s.u[j].hypot(s.v[j]))
+                .collect();
+            m.sort_by(f32::total_cmp);
+            let median = m[m.len() / 2];
+            if e.motion.as_deref() == Some("creep") {
+                creep += 1;
+                // At 64x48 a pixel is 2.5 of the simulator's 160x120 ones.
+                small += usize::from(median < 0.4);
+            } else {
+                others_kept += usize::from(base.pair(i).3 == e);
+                median_other.push(median);
+            }
+        }
+        assert!((10..=30).contains(&creep), "{creep} of 40 creep pairs at a share of 0.5");
+        assert!(
+            small * 10 >= creep * 8,
+            "{small} of {creep} creep pairs with median flow under 0.4 px"
+        );
+        assert_eq!(others_kept, with.count - creep, "pairs that are not creep are unchanged");
+        median_other.sort_by(f32::total_cmp);
+        assert!(
+            median_other[median_other.len() / 2] > 0.4,
+            "the other classes move more: {median_other:?}"
+        );
     }
 }

@@ -4,6 +4,11 @@
 //! dodge (fast, strongly tilting) and turns, with the tilt a quadrotor takes when it
 //! accelerates; plus independently moving balls and boxes. Flow and occlusion are the
 //! renderer's exact ones ([`crate::sim::render::true_flow`]).
+//!
+//! A [`Move::Creep`] pair is the closed loop's commonest interval: hover or a slow move over one
+//! frame, with the little tilt change that goes with it, so most of its static flow is under a
+//! pixel (at 160x120, where the simulator's perception runs, the free-space threshold is 0.16 to
+//! 0.6 px). The other classes give flow of several pixels and more.
 
 use super::Sample;
 use crate::geometry::{attitude_from_accel, heading_to_ned, Intrinsics, Pose, GRAVITY_M_S2};
@@ -27,6 +32,9 @@ pub enum Move {
     Dodge,
     Turn,
     Random,
+    /// Hover or a slow move (up to 0.4 m/s) over one interval, the navigator's settle, explore
+    /// and align phases between frames: static flow mostly under a pixel.
+    Creep,
 }
 
 /// Everything needed to render and check one pair.
@@ -91,8 +99,9 @@ fn shifted(o: &Object, d: Vector3<f64>) -> Object {
     o
 }
 
-/// A random pose, motion and set of moving objects.
-pub fn setup(rng: &mut Rng, k: &Intrinsics) -> Setup {
+/// A random pose, motion and set of moving objects; `creep`: a [`Move::Creep`] motion, else one
+/// of the other classes.
+pub fn setup(rng: &mut Rng, k: &Intrinsics, creep: bool) -> Setup {
     let scenario = Scenario::generate(rng.next_u64());
     let mut scene = Scene::from_scenario(&scenario);
     // The scenario's thrown objects stay parked; ours move.
@@ -115,20 +124,28 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics) -> Setup {
     } else {
         rng.range(-std::f64::consts::PI, std::f64::consts::PI)
     };
-    let skip = [1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 3.0][rng.index(7)];
+    let skip = if creep {
+        1.0
+    } else {
+        [1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 3.0][rng.index(7)]
+    };
     let dt = skip * FRAME_INTERVAL_S;
-    let movement = [
-        Move::Explore,
-        Move::Explore,
-        Move::Align,
-        Move::Align,
-        Move::Forward,
-        Move::Forward,
-        Move::Forward,
-        Move::Dodge,
-        Move::Turn,
-        Move::Random,
-    ][rng.index(10)];
+    let movement = if creep {
+        Move::Creep
+    } else {
+        [
+            Move::Explore,
+            Move::Explore,
+            Move::Align,
+            Move::Align,
+            Move::Forward,
+            Move::Forward,
+            Move::Forward,
+            Move::Dodge,
+            Move::Turn,
+            Move::Random,
+        ][rng.index(10)]
+    };
     let pm = |rng: &mut Rng| rng.sign();
     // Body-heading frame (forward, right, down): velocity, acceleration, jerk; yaw rate.
     let (v, a, j, yaw_rate) = match movement {
@@ -165,6 +182,16 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics) -> Setup {
             Vector3::zeros(),
             rng.range(0.4, 1.6) * pm(rng),
         ),
+        Move::Creep => {
+            // Squared: many pairs near hover, some at explore and align speeds.
+            let s = rng.unit().powi(2);
+            (
+                Vector3::new(rng.range(-0.15, 0.3) * s, rng.range(-0.4, 0.4) * s, rng.range(-0.15, 0.15) * s),
+                Vector3::new(rng.range(-0.5, 0.5), rng.range(-0.8, 0.8), rng.range(-0.3, 0.3)),
+                Vector3::new(rng.range(-2.0, 2.0), rng.range(-2.0, 2.0), 0.0),
+                rng.range(-0.05, 0.05),
+            )
+        }
         Move::Random => (
             Vector3::new(rng.range(-0.5, 2.0), rng.range(-1.5, 1.5), rng.range(-0.8, 0.8)),
             Vector3::new(rng.range(-5.0, 5.0), rng.range(-5.0, 5.0), rng.range(-2.0, 2.0)),
@@ -230,9 +257,9 @@ fn geometry(scene: &Scene, pose: &Pose, k: &Intrinsics, t: f64) -> Frame {
 
 /// A clean pair at `width` x `height` with the given horizontal field of view. Images are
 /// point-sampled like the simulator's camera (`supersample` 1) or anti-aliased.
-pub fn sample(rng: &mut Rng, width: usize, height: usize, hfov_deg: f64, supersample: usize) -> (Sample, Move) {
+pub fn sample(rng: &mut Rng, width: usize, height: usize, hfov_deg: f64, supersample: usize, creep: bool) -> (Sample, Move) {
     let k = Intrinsics::from_hfov(width, height, hfov_deg);
-    let s = setup(rng, &k);
+    let s = setup(rng, &k, creep);
     let ga = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
     let gb = geometry(&s.scene_b, &s.pose_b, &k, s.dt_s);
     let tf = true_flow(&ga, &gb);
@@ -289,7 +316,7 @@ mod tests {
         let mut moves = std::collections::BTreeSet::new();
         for seed in 0..16 {
             let mut rng = Rng::new(seed);
-            let s = setup(&mut rng, &k);
+            let s = setup(&mut rng, &k, seed % 4 == 3);
             moves.insert(format!("{:?}", s.movement));
             let ga = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
             let gb = geometry(&s.scene_b, &s.pose_b, &k, s.dt_s);
@@ -334,7 +361,7 @@ mod tests {
         // resolution render where the texture is smooth: mean difference small.
         let k = Intrinsics::from_hfov(48, 36, 80.0);
         let mut rng = Rng::new(5);
-        let s = setup(&mut rng, &k);
+        let s = setup(&mut rng, &k, false);
         let a = render_image(&s.scene_a, &s.pose_a, &k, 80.0, 1);
         let b = render_image(&s.scene_a, &s.pose_a, &k, 80.0, 2);
         let mad = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;

@@ -43,17 +43,24 @@ pub struct PairPaths {
 }
 
 /// Every directory under `root` (itself included) holding frame1.png, frame2.png and flow.flo,
-/// sorted by path; with `split`, only the pairs the manifest assigns to it.
+/// sorted by path; with `split`, only the pairs the manifest assigns to it. Symbolic links to
+/// directories are followed (a folder of links picks a subset), each real directory once, so a
+/// link loop ends.
 pub fn find_pairs(root: &Path, split: Option<Split>) -> Result<Vec<PairPaths>, EvalError> {
     let mut found = Vec::new();
     let mut stack = vec![root.to_path_buf()];
+    let mut visited = std::collections::HashSet::new();
     while let Some(d) = stack.pop() {
+        if !visited.insert(std::fs::canonicalize(&d).unwrap_or_else(|_| d.clone())) {
+            continue;
+        }
         if ["frame1.png", "frame2.png", "flow.flo"].iter().all(|f| d.join(f).is_file()) {
             found.push(d.clone());
         }
         if let Ok(rd) = std::fs::read_dir(&d) {
             for e in rd.flatten() {
-                if e.file_type().is_ok_and(|t| t.is_dir()) {
+                // `Path::is_dir` follows a link; the entry's own type does not.
+                if e.path().is_dir() {
                     stack.push(e.path());
                 }
             }
@@ -518,6 +525,23 @@ mod tests {
         // A broken pair is reported with its path.
         let e = load_pair(&p[0]).err().unwrap().to_string();
         assert!(e.contains("b/x") && e.contains("frame1.png"), "{e}");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn a_folder_of_links_to_pairs_is_searched_and_a_link_loop_ends() {
+        let root = std::env::temp_dir().join(format!("minnav-eval-links-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(root.join("data/p1")).unwrap();
+        std::fs::create_dir_all(root.join("subset")).unwrap();
+        for f in ["frame1.png", "frame2.png", "flow.flo"] {
+            std::fs::write(root.join("data/p1").join(f), b"").unwrap();
+        }
+        std::os::unix::fs::symlink(root.join("data/p1"), root.join("subset/p1")).unwrap();
+        // A link back to its own folder.
+        std::os::unix::fs::symlink(root.join("subset"), root.join("subset/loop")).unwrap();
+        let p = find_pairs(&root.join("subset"), None).unwrap();
+        assert_eq!(p.iter().map(|p| p.name.as_str()).collect::<Vec<_>>(), ["p1"]);
         std::fs::remove_dir_all(&root).unwrap();
     }
 }

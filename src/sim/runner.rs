@@ -281,6 +281,9 @@ pub fn run_recorded(
                         };
                         if tracing::enabled!(tracing::Level::DEBUG) {
                             debug_dynamic(&scene, prev, &flow, &intr, &ego, &cfg.detector);
+                            if est.name() != "oracle" {
+                                debug_against_truth(&pair, &flow, &intr, &ego, cfg);
+                            }
                         }
                         if let Some(rec) = rec {
                             rec.perception_input(FlowInput {
@@ -416,6 +419,48 @@ fn error_result(s: &Scenario, m: Method, message: String) -> RunResult {
         throw_paths: vec![],
         events: vec![],
     }
+}
+
+/// Debug log: an estimated flow field against the renderer's truth over the same interval (EPE,
+/// the median true magnitude beside the free-space threshold) and the free space and detector
+/// candidate each gives, to see where an estimator's percepts part from the oracle's.
+fn debug_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Config) {
+    use crate::flow::oracle::OracleFlow;
+    use crate::perception::{detector, free_space};
+    let Ok(truth) = OracleFlow::new(&cfg.flow).estimate(pair) else {
+        return;
+    };
+    let n = flow.width * flow.height;
+    let errs: Vec<f32> = (0..n).map(|i| (flow.u[i] - truth.u[i]).hypot(flow.v[i] - truth.v[i])).collect();
+    let epe = errs.iter().map(|e| *e as f64).sum::<f64>() / n.max(1) as f64;
+    let mag_true = crate::perception::median(
+        free_space::derotated_magnitude(&truth, k, ego, true)
+            .iter()
+            .map(|m| *m as f32)
+            .collect(),
+    );
+    let thresh = free_space::threshold_px(k, ego.lateral_speed_m_s(), flow.dt_s, &cfg.free_space);
+    let sigma = crate::perception::median((0..n).map(|i| flow.sigma(i)).collect());
+    let free = |f: &FlowField| {
+        free_space::analyse(f, k, ego, &cfg.free_space)
+            .ok()
+            .and_then(|(f, _)| f)
+            .map(|f| (f.centre, f.area_fraction))
+    };
+    let cand = |f: &FlowField| detector::candidate(f, k, ego, &cfg.detector).map(|c| (c.centre, c.area_fraction));
+    tracing::debug!(
+        t = flow.t,
+        epe,
+        median_error = crate::perception::median(errs),
+        median_true_px = mag_true,
+        free_threshold_px = thresh,
+        median_sigma = sigma,
+        free_est = ?free(flow),
+        free_true = ?free(&truth),
+        candidate_est = ?cand(flow),
+        candidate_true = ?cand(&truth),
+        "against truth"
+    );
 }
 
 /// Debug log: how moving and static objects look to the detector (flow the static scene cannot
