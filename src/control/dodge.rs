@@ -57,6 +57,48 @@ pub struct DodgePlanner {
     pub count: u32,
 }
 
+/// What is known around the vehicle when a dodge is planned ([`DodgePlanner::plan_ned`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Surroundings<'a> {
+    pub fence: &'a Geofence,
+    /// The newest fraction of each image sector that is not free, if known.
+    pub blocked: Option<&'a [f64; SECTORS]>,
+    /// The near static points remembered, if any.
+    pub memory: Option<&'a PointMemory>,
+    /// Passing a near frame (a hole in a wall): how far ahead its plane is.
+    pub frame_ahead_m: Option<f64>,
+}
+
+impl<'a> Surroundings<'a> {
+    /// Only the geofence known.
+    pub fn new(fence: &'a Geofence) -> Self {
+        Self {
+            fence,
+            blocked: None,
+            memory: None,
+            frame_ahead_m: None,
+        }
+    }
+
+    pub fn with_blocked(self, blocked: &'a [f64; SECTORS]) -> Self {
+        Self {
+            blocked: Some(blocked),
+            ..self
+        }
+    }
+
+    pub fn with_memory(self, memory: &'a PointMemory) -> Self {
+        Self {
+            memory: Some(memory),
+            ..self
+        }
+    }
+
+    pub fn with_frame_ahead(self, frame_ahead_m: Option<f64>) -> Self {
+        Self { frame_ahead_m, ..self }
+    }
+}
+
 impl DodgePlanner {
     pub fn new(cfg: DodgeConfig) -> Self {
         Self {
@@ -84,17 +126,13 @@ impl DodgePlanner {
     /// `frame_ahead_m`: passing a near frame (a hole in a wall), how far ahead its plane is.
     /// Within `frame_zone_m` of it, the rim is all around and the dodge goes straight back the
     /// way the vehicle came.
-    #[allow(clippy::too_many_arguments)]
-    pub fn plan_ned(
-        &self,
-        dir_img: Vector2<f64>,
-        motion: &Vector2<f64>,
-        state: &VehicleState,
-        fence: &Geofence,
-        blocked: Option<&[f64; SECTORS]>,
-        memory: Option<&PointMemory>,
-        frame_ahead_m: Option<f64>,
-    ) -> Vector3<f64> {
+    pub fn plan_ned(&self, dir_img: Vector2<f64>, motion: &Vector2<f64>, state: &VehicleState, around: &Surroundings) -> Vector3<f64> {
+        let Surroundings {
+            fence,
+            blocked,
+            memory,
+            frame_ahead_m,
+        } = *around;
         let ahead = heading_to_ned(&Vector3::x(), state.yaw());
         if frame_ahead_m.is_some_and(|f| f.abs() <= self.cfg.frame_zone_m) {
             tracing::debug!(?frame_ahead_m, "dodge in a frame: straight back");
@@ -299,21 +337,9 @@ impl DodgePlanner {
             .expect("at least one candidate")
     }
 
-    /// A new threat starts a manoeuvre unless one started less than `refractory_s` ago.
-    /// `blocked`: the newest fraction of each image sector that is not free, if known.
-    /// `memory`: the near static points remembered, if any. `frame_ahead_m`: see
-    /// [`Self::plan_ned`].
-    #[allow(clippy::too_many_arguments)]
-    pub fn on_threat(
-        &mut self,
-        now: f64,
-        threat: &Threat,
-        state: &VehicleState,
-        fence: &Geofence,
-        blocked: Option<&[f64; SECTORS]>,
-        memory: Option<&PointMemory>,
-        frame_ahead_m: Option<f64>,
-    ) {
+    /// A new threat starts a manoeuvre ([`Self::plan_ned`]) unless one started less than
+    /// `refractory_s` ago.
+    pub fn on_threat(&mut self, now: f64, threat: &Threat, state: &VehicleState, around: &Surroundings) {
         let refractory = self.cfg.refractory_s.max(self.cfg.duration_s + self.cfg.brake_s);
         if self.last_start.is_some_and(|t| now - t < refractory) {
             // Pushing or braking: the vehicle lags its setpoints by a few tenths of a second,
@@ -328,10 +354,7 @@ impl DodgePlanner {
             image_direction(&threat.centre, &threat.image_velocity),
             &threat.image_velocity,
             state,
-            fence,
-            blocked,
-            memory,
-            frame_ahead_m,
+            around,
         );
         self.start_ned(now, d, state);
     }
@@ -414,14 +437,14 @@ mod tests {
         let right = Vector2::new(1.0, 0.0);
         let motion = Vector2::new(0.0, 1.0);
         // Nothing known: straight to the right of the image, east for a north-facing camera.
-        let d = planner.plan_ned(right, &motion, &state, &fence, None, None, None);
+        let d = planner.plan_ned(right, &motion, &state, &Surroundings::new(&fence));
         assert!(d.y > 0.99, "{d:?}");
         // The right of the image is full of near things: the nearest rotation that is not.
         let mut blocked = [0.0; SECTORS];
         blocked[sector_of(1.0, 0.0)] = 0.9;
-        let d = planner.plan_ned(right, &motion, &state, &fence, Some(&blocked), None, None);
+        let d = planner.plan_ned(right, &motion, &state, &Surroundings::new(&fence).with_blocked(&blocked));
         assert!(d.y > 0.5 && d.y < 0.8 && d.z.abs() > 0.5, "45 degrees off: {d:?}");
-        let d2 = planner.plan_ned(right, &motion, &state, &fence, Some(&[0.9; SECTORS]), None, None);
+        let d2 = planner.plan_ned(right, &motion, &state, &Surroundings::new(&fence).with_blocked(&[0.9; SECTORS]));
         assert!(d2.y > 0.99, "all blocked: the preferred direction after all: {d2:?}");
     }
 
@@ -437,7 +460,7 @@ mod tests {
             vertical_accel_m_s2: cfg.accel_m_s2,
             ..cfg.clone()
         });
-        let d = same.plan_ned(up, &motion, &state, &fence, None, None, None);
+        let d = same.plan_ned(up, &motion, &state, &Surroundings::new(&fence));
         assert!(d.z < -0.99, "{d:?}");
         // Half as quick vertically: sideways (a quarter turn, still not toward the obstacle),
         // with the autopilot's whole push.
@@ -446,7 +469,7 @@ mod tests {
             ..cfg
         };
         let planner = DodgePlanner::new(cfg.clone());
-        let d = planner.plan_ned(up, &motion, &state, &fence, None, None, None);
+        let d = planner.plan_ned(up, &motion, &state, &Surroundings::new(&fence));
         assert!(d.z.abs() < 1e-9 && d.y.abs() > 0.99, "{d:?}");
         assert!((planner.push_accel(&d).norm() - cfg.accel_m_s2).abs() < 1e-9);
         assert!(planner.push_accel(&-Vector3::z()).norm() < cfg.accel_m_s2);
@@ -454,7 +477,7 @@ mod tests {
         state.attitude = UnitQuaternion::from_euler_angles(0.0, 15f64.to_radians(), 0.0);
         let tilted_up = (state.pose().rot_world_from_camera() * Vector3::new(0.0, -1.0, 0.0)).x;
         assert!(tilted_up < -0.2, "the camera's up leans back: {tilted_up}");
-        let d = same.plan_ned(up, &motion, &state, &fence, None, None, None);
+        let d = same.plan_ned(up, &motion, &state, &Surroundings::new(&fence));
         assert!(d.x.abs() < 1e-9 && d.z < -0.99, "{d:?}");
     }
 
@@ -500,17 +523,17 @@ mod tests {
         let (right, motion) = (Vector2::new(1.0, 0.0), Vector2::new(0.0, 1.0));
         // Just before the wall's plane and just past it: back (south) the way it came.
         for f in [0.4, -0.2] {
-            let d = planner.plan_ned(right, &motion, &state, &fence, None, None, Some(f));
+            let d = planner.plan_ned(right, &motion, &state, &Surroundings::new(&fence).with_frame_ahead(Some(f)));
             assert!((d + Vector3::x()).norm() < 1e-9, "{f}: {d:?}");
         }
         // Farther from it, or not passing a frame: away from the obstacle, as ever.
         for f in [Some(0.8), None] {
-            let d = planner.plan_ned(right, &motion, &state, &fence, None, None, f);
+            let d = planner.plan_ned(right, &motion, &state, &Surroundings::new(&fence).with_frame_ahead(f));
             assert!(d.y > 0.5, "{f:?}: {d:?}");
         }
         // Off: never.
         let off = DodgePlanner::new(DodgeConfig { frame_zone_m: 0.0, ..cfg });
-        let d = off.plan_ned(right, &motion, &state, &fence, None, None, Some(0.1));
+        let d = off.plan_ned(right, &motion, &state, &Surroundings::new(&fence).with_frame_ahead(Some(0.1)));
         assert!(d.y > 0.5, "{d:?}");
     }
 
@@ -527,25 +550,25 @@ mod tests {
             bbox_px: [0, 0, 1, 1],
         };
         // Obstacle on the left: push right (east for a north-facing camera).
-        planner.on_threat(0.0, &threat(0.0, -0.2), &state, &fence, None, None, None);
+        planner.on_threat(0.0, &threat(0.0, -0.2), &state, &Surroundings::new(&fence));
         let first = planner.active().expect("a manoeuvre");
         assert!(first.direction_ned[1] > 0.9);
         // While braking, the obstacle passes to the right: no second push, no reversal.
         let braking = cfg.duration_s + 0.5 * cfg.brake_s;
         assert!(planner.command(braking).is_some_and(|sp| sp.accel_m_s2.is_none()), "braking");
-        planner.on_threat(braking, &threat(braking, 0.2), &state, &fence, None, None, None);
+        planner.on_threat(braking, &threat(braking, 0.2), &state, &Surroundings::new(&fence));
         assert_eq!(planner.active(), Some(first));
         assert_eq!(planner.count, 1);
         // Ended, but still within the refractory time: the same object passing, no new push.
         let ended = cfg.duration_s + cfg.brake_s + 0.01;
         assert!(ended < cfg.refractory_s);
         assert!(planner.command(ended).is_none());
-        planner.on_threat(ended, &threat(ended, 0.2), &state, &fence, None, None, None);
+        planner.on_threat(ended, &threat(ended, 0.2), &state, &Surroundings::new(&fence));
         assert_eq!(planner.count, 1);
         assert!(planner.command(ended).is_none(), "hover, not a stale push");
         // After it, a new threat starts a new manoeuvre.
         let after = cfg.refractory_s;
-        planner.on_threat(after, &threat(after, 0.2), &state, &fence, None, None, None);
+        planner.on_threat(after, &threat(after, 0.2), &state, &Surroundings::new(&fence));
         assert_eq!(planner.count, 2);
         assert!(planner.active().expect("a second manoeuvre").direction_ned[1] < -0.9);
     }
@@ -566,7 +589,7 @@ mod tests {
             bbox_px: [0, 0, 1, 1],
         };
         // Obstacle on the left, moving down: right (east) and back (south), in the share asked.
-        planner.on_threat(0.0, &threat(0.0), &state, &fence, None, None, None);
+        planner.on_threat(0.0, &threat(0.0), &state, &Surroundings::new(&fence));
         let d = Vector3::from(planner.active().expect("a manoeuvre").direction_ned);
         assert!(d.y > 0.5 && d.x < -0.5, "{d:?}");
         assert!((-d.x / d.y - cfg.backward_share).abs() < 1e-6, "{d:?}");
@@ -575,7 +598,7 @@ mod tests {
         assert!(soon < cfg.backward_every_s);
         planner.command(soon);
         state.t = soon;
-        planner.on_threat(soon, &threat(soon), &state, &fence, None, None, None);
+        planner.on_threat(soon, &threat(soon), &state, &Surroundings::new(&fence));
         let d = Vector3::from(planner.active().expect("a second manoeuvre").direction_ned);
         assert!(d.y > 0.99 && d.x.abs() < 1e-6, "{d:?}");
         // Long after, but with a wall remembered just behind: sideways again.
@@ -588,14 +611,14 @@ mod tests {
                 memory.insert(later, Point3::new(4.6, y as f64 * 0.1, -1.5 + z as f64 * 0.1));
             }
         }
-        planner.on_threat(later, &threat(later), &state, &fence, None, Some(&memory), None);
+        planner.on_threat(later, &threat(later), &state, &Surroundings::new(&fence).with_memory(&memory));
         let d = Vector3::from(planner.active().expect("a third manoeuvre").direction_ned);
         assert!(d.x > -1e-6 && d.y > 0.7, "{d:?}");
         // And with nothing remembered, back off again.
         let last = later + cfg.backward_every_s;
         planner.command(last);
         state.t = last;
-        planner.on_threat(last, &threat(last), &state, &fence, None, None, None);
+        planner.on_threat(last, &threat(last), &state, &Surroundings::new(&fence));
         assert!(planner.active().expect("a fourth").direction_ned[0] < -0.5);
     }
 
@@ -622,7 +645,7 @@ mod tests {
         }
         let back = |d: &Vector3<f64>| d.x < -1e-3;
         // Without the memory, this threat gets a backing dodge.
-        let d = planner.plan_ned(Vector2::new(1.0, 0.0), &Vector2::new(0.0, 1.0), &state, &fence, None, None, None);
+        let d = planner.plan_ned(Vector2::new(1.0, 0.0), &Vector2::new(0.0, 1.0), &state, &Surroundings::new(&fence));
         assert!(back(&d), "{d:?}");
         // The backing directions keep the most from the rim...
         let ahead = Vector3::x();
@@ -639,10 +662,7 @@ mod tests {
             Vector2::new(1.0, 0.0),
             &Vector2::new(0.0, 1.0),
             &state,
-            &fence,
-            None,
-            Some(&memory),
-            None,
+            &Surroundings::new(&fence).with_memory(&memory),
         );
         assert!(!back(&d), "{d:?}");
     }
@@ -676,7 +696,7 @@ mod tests {
         fence.min = Point3::new(p.x - 10.0, p.y - h, p.z - h);
         fence.max = Point3::new(p.x + 10.0, p.y + h, p.z + h);
         let (centre, motion) = (Vector2::new(-0.2, 0.0), Vector2::new(0.0, 1.0));
-        let d = planner.plan_ned(image_direction(&centre, &motion), &motion, &state, &fence, None, None, None);
+        let d = planner.plan_ned(image_direction(&centre, &motion), &motion, &state, &Surroundings::new(&fence));
         assert!(backs_off(&d, &state), "{d:?}");
         // Just through the hole of a wall: its rim 0.3 m around, 0.1 m behind. Every way is
         // near something, the way back through the rim too: not that one.
@@ -692,10 +712,7 @@ mod tests {
             image_direction(&centre, &motion),
             &motion,
             &state,
-            &fence,
-            None,
-            Some(&memory),
-            None,
+            &Surroundings::new(&fence).with_memory(&memory),
         );
         assert!(!backs_off(&d, &state), "{d:?}");
     }

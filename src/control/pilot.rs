@@ -3,7 +3,7 @@
 //! ([`Pilot::on_percept`]), one checked setpoint out per control step ([`Pilot::step`]).
 //! Pure: no I/O, no clock; `now` is passed in.
 
-use super::dodge::DodgePlanner;
+use super::dodge::{DodgePlanner, Surroundings};
 use super::navigator::{Navigator, Phase};
 use super::supervisor::{Decision, Supervisor};
 use super::{Geofence, Goal, VehicleState};
@@ -205,15 +205,13 @@ impl Pilot {
                 Planner::MinNav(n) => n.frame_ahead_m(state),
                 Planner::Depth(_) => None,
             };
-            self.dodge.on_threat(
-                now,
-                th,
-                state,
-                self.supervisor.fence(),
-                self.blocked_sectors.as_ref(),
-                Some(&self.memory),
+            let around = Surroundings {
+                fence: self.supervisor.fence(),
+                blocked: self.blocked_sectors.as_ref(),
+                memory: Some(&self.memory),
                 frame_ahead_m,
-            );
+            };
+            self.dodge.on_threat(now, th, state, &around);
             dodged = self.dodge.count > before;
             if dodged {
                 tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, motion = ?th.image_velocity, dir = ?self.dodge.active(), "dodge");

@@ -281,8 +281,10 @@ pub fn run_recorded(
                         };
                         if tracing::enabled!(tracing::Level::DEBUG) {
                             debug_dynamic(&scene, prev, &flow, &intr, &ego, &cfg.detector);
-                            if est.name() != "oracle" {
-                                debug_against_truth(&pair, &flow, &intr, &ego, cfg);
+                            if let Method::MinNav { flow: kind, .. } = method {
+                                if kind != FlowKind::Oracle {
+                                    debug_against_truth(&pair, &flow, &intr, &ego, cfg, kind);
+                                }
                             }
                         }
                         if let Some(rec) = rec {
@@ -423,8 +425,9 @@ fn error_result(s: &Scenario, m: Method, message: String) -> RunResult {
 
 /// Debug log: an estimated flow field against the renderer's truth over the same interval (EPE,
 /// the median true magnitude beside the free-space threshold) and the free space and detector
-/// candidate each gives, to see where an estimator's percepts part from the oracle's.
-fn debug_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Config) {
+/// candidate each gives (each with the detector settings its flow source gets), to see where an
+/// estimator's percepts part from the oracle's. `scripts/against-truth.py` summarises a log.
+fn debug_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Config, kind: FlowKind) {
     use crate::flow::oracle::OracleFlow;
     use crate::perception::{detector, free_space};
     let Ok(truth) = OracleFlow::new(&cfg.flow).estimate(pair) else {
@@ -447,7 +450,8 @@ fn debug_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, ego: 
             .and_then(|(f, _)| f)
             .map(|f| (f.centre, f.area_fraction))
     };
-    let cand = |f: &FlowField| detector::candidate(f, k, ego, &cfg.detector).map(|c| (c.centre, c.area_fraction));
+    let (det_est, det_true) = (cfg.for_flow(kind).detector, cfg.for_flow(FlowKind::Oracle).detector);
+    let cand = |f: &FlowField, d| detector::candidate(f, k, ego, d).map(|c| (c.centre, c.area_fraction));
     tracing::debug!(
         t = flow.t,
         epe,
@@ -457,8 +461,8 @@ fn debug_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, ego: 
         median_sigma = sigma,
         free_est = ?free(flow),
         free_true = ?free(&truth),
-        candidate_est = ?cand(flow),
-        candidate_true = ?cand(&truth),
+        candidate_est = ?cand(flow, &det_est),
+        candidate_true = ?cand(&truth, &det_true),
         "against truth"
     );
 }
