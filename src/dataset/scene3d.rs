@@ -7,8 +7,9 @@
 //!
 //! A [`Move::Creep`] pair is the closed loop's commonest interval: hover or a slow move over one
 //! frame, with the little tilt change that goes with it, so most of its static flow is under a
-//! pixel (at 160x120, where the simulator's perception runs, the free-space threshold is 0.16 to
-//! 0.6 px). The other classes give flow of several pixels and more.
+//! pixel (at 160x120, where the simulator's perception runs, the free-space threshold at the
+//! exploration's 0.3 m/s is fx * 0.3 * 0.05 / 3 m = 0.48 px). The other classes give flow of
+//! several pixels and more.
 
 use super::Sample;
 use crate::geometry::{attitude_from_accel, heading_to_ned, Intrinsics, Pose, GRAVITY_M_S2};
