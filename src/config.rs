@@ -85,6 +85,23 @@ pub struct SimConfig {
     pub render_height_px: usize,
     /// Modelled delay from frame capture to a percept being available (inference + transfer).
     pub perception_latency_s: f64,
+    /// Ablation: the perception parts named here get the renderer's true flow (the oracle's)
+    /// while the rest get the estimator's, to see which part an estimator's error breaks.
+    /// Empty (the default, and for configs written before the key): none.
+    #[serde(default)]
+    pub oracle_for: Vec<PerceptionPart>,
+}
+
+/// The three consumers of flow in MinNav's perception.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PerceptionPart {
+    /// The moving-obstacle detector.
+    Detector,
+    /// Free space (and the blocked sectors the dodge uses).
+    FreeSpace,
+    /// Near points for the short memory (flow parallax).
+    Memory,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -132,6 +149,11 @@ pub struct FreeSpaceConfig {
     pub min_lateral_speed_m_s: f64,
     /// Remove the rotational flow the gyro predicts before thresholding.
     pub derotate: bool,
+    /// Free space is found in the derotated flow summed over up to this many frames of one
+    /// sideways move (`perception::free_space::Accumulator`); 1: each frame's own flow (and
+    /// the value for configs written before the key, so their recordings replay the same).
+    #[serde(default = "one")]
+    pub accumulate_frames: u32,
     /// Free also below this fraction of the flow at `relative_percentile` (0-1) of the image:
     /// what lies well behind the nearest structure counts as free.
     pub relative_fraction: f64,
@@ -165,6 +187,51 @@ pub struct DetectorConfig {
     /// The flow sources the looming cue is used with. It differentiates the flow, so it needs
     /// flow whose errors are smooth: DIS's patch errors look like looming (docs/BENCHMARKS.md).
     pub looming_flow_sources: Vec<crate::flow::FlowKind>,
+    /// Flow across the static epipolar direction counts only beyond this fraction of the
+    /// derotated flow's length too: the share an estimator's direction error can make (0, the
+    /// value for configs written before the key: off).
+    #[serde(default)]
+    pub relative_error: f64,
+    /// Keys that differ with one flow source, `[detector.dis]` and so on (see
+    /// [`Config::for_flow`]): each estimator's uncertainty means something else.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle: Option<DetectorOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dis: Option<DetectorOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub farneback: Option<DetectorOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub onnx: Option<DetectorOverride>,
+}
+
+fn one() -> u32 {
+    1
+}
+
+/// Detector keys set for one flow source; those left out keep `[detector]`'s value.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DetectorOverride {
+    pub min_flow_rad_s: Option<f64>,
+    pub min_sigma_px: Option<f64>,
+    pub min_area_fraction: Option<f64>,
+    pub consecutive_frames: Option<u32>,
+    pub max_jump_norm: Option<f64>,
+    pub relative_error: Option<f64>,
+}
+
+impl DetectorConfig {
+    /// This configuration with the keys `o` sets.
+    fn overridden(&self, o: &DetectorOverride) -> DetectorConfig {
+        let mut c = self.clone();
+        c.min_flow_rad_s = o.min_flow_rad_s.unwrap_or(c.min_flow_rad_s);
+        c.min_sigma_px = o.min_sigma_px.unwrap_or(c.min_sigma_px);
+        c.min_area_fraction = o.min_area_fraction.unwrap_or(c.min_area_fraction);
+        c.consecutive_frames = o.consecutive_frames.unwrap_or(c.consecutive_frames);
+        c.max_jump_norm = o.max_jump_norm.unwrap_or(c.max_jump_norm);
+        c.relative_error = o.relative_error.unwrap_or(c.relative_error);
+        c
+    }
 }
 
 /// MinNav's short memory of near static points (see `perception::memory`).
@@ -443,11 +510,22 @@ impl Config {
     }
 
     /// The configuration as used with flow from `flow`: the detector's looming cue is off
-    /// unless `detector.looming_flow_sources` lists it.
+    /// unless `detector.looming_flow_sources` lists it, and the keys of `[detector.<flow>]`
+    /// replace `[detector]`'s.
     pub fn for_flow(&self, flow: crate::flow::FlowKind) -> Config {
         let mut c = self.clone();
         if !c.detector.looming_flow_sources.contains(&flow) {
             c.detector.min_looming_per_s = 0.0;
+        }
+        let d = &c.detector;
+        let o = match flow {
+            crate::flow::FlowKind::Oracle => &d.oracle,
+            crate::flow::FlowKind::Dis => &d.dis,
+            crate::flow::FlowKind::Farneback => &d.farneback,
+            crate::flow::FlowKind::Onnx => &d.onnx,
+        };
+        if let Some(o) = o {
+            c.detector = d.overridden(o);
         }
         c
     }
@@ -569,12 +647,33 @@ impl Config {
         range("free_space.centre_depth_fraction", fs.centre_depth_fraction, 0.05, 1.0)?;
         range("free_space.relative_fraction", fs.relative_fraction, 0.0, 1.0)?;
         range("free_space.relative_percentile", fs.relative_percentile, 0.0, 1.0)?;
+        range("free_space.accumulate_frames", fs.accumulate_frames as f64, 1.0, 100.0)?;
         let d = &self.detector;
-        pos("detector.min_flow_rad_s", d.min_flow_rad_s)?;
-        pos("detector.min_sigma_px", d.min_sigma_px)?;
-        range("detector.min_area_fraction", d.min_area_fraction, 0.0, 1.0)?;
-        range("detector.consecutive_frames", d.consecutive_frames as f64, 1.0, 10.0)?;
-        pos("detector.max_jump_norm", d.max_jump_norm)?;
+        // The keys a flow source may set, checked under the name they were given.
+        macro_rules! detector_keys {
+            ($d:expr, $p:literal) => {{
+                let d = $d;
+                pos(concat!($p, ".min_flow_rad_s"), d.min_flow_rad_s)?;
+                pos(concat!($p, ".min_sigma_px"), d.min_sigma_px)?;
+                range(concat!($p, ".min_area_fraction"), d.min_area_fraction, 0.0, 1.0)?;
+                range(concat!($p, ".consecutive_frames"), d.consecutive_frames as f64, 1.0, 10.0)?;
+                pos(concat!($p, ".max_jump_norm"), d.max_jump_norm)?;
+                range(concat!($p, ".relative_error"), d.relative_error, 0.0, 10.0)?;
+            }};
+        }
+        detector_keys!(d, "detector");
+        if let Some(o) = &d.oracle {
+            detector_keys!(d.overridden(o), "detector.oracle");
+        }
+        if let Some(o) = &d.dis {
+            detector_keys!(d.overridden(o), "detector.dis");
+        }
+        if let Some(o) = &d.farneback {
+            detector_keys!(d.overridden(o), "detector.farneback");
+        }
+        if let Some(o) = &d.onnx {
+            detector_keys!(d.overridden(o), "detector.onnx");
+        }
         range("detector.ignore_border_fraction", d.ignore_border_fraction, 0.0, 0.4)?;
         range("detector.min_looming_per_s", d.min_looming_per_s, 0.0, 20.0)?;
         let m = &self.memory;
@@ -817,6 +916,34 @@ mod tests {
             e.contains("looming_flow_sources") && e.contains("dls") && e.contains("oracle"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn detector_keys_of_one_flow_source_replace_the_common_ones_for_that_source_only() {
+        use crate::flow::FlowKind;
+        let base = include_str!("../config/default.toml");
+        let with = |table: &str| Config::from_toml_str(&format!("{base}\n{table}\n"), "x.toml");
+        let c = with("[detector.onnx]\nmin_sigma_px = 2.5\nrelative_error = 0.3").unwrap();
+        let onnx = c.for_flow(FlowKind::Onnx).detector;
+        assert_eq!((onnx.min_sigma_px, onnx.relative_error), (2.5, 0.3));
+        assert_eq!(onnx.min_flow_rad_s, c.detector.min_flow_rad_s, "keys left out stay");
+        let plain = Config::default_config();
+        for other in [FlowKind::Oracle, FlowKind::Dis, FlowKind::Farneback] {
+            assert_eq!(c.for_flow(other).detector.min_sigma_px, plain.for_flow(other).detector.min_sigma_px);
+        }
+        // An override is checked like the key it replaces, under its own name.
+        let e = with("[detector.dis]\nmin_sigma_px = -1.0").unwrap_err().to_string();
+        assert!(e.contains("detector.dis.min_sigma_px"), "{e}");
+        let e = with("[detector.dis]\nmin_sigma = 2.0").unwrap_err().to_string();
+        assert!(e.contains("min_sigma"), "{e}");
+        // Configs written before `relative_error` and `accumulate_frames` read as before.
+        let old = base
+            .lines()
+            .filter(|l| !l.starts_with("relative_error") && !l.starts_with("accumulate_frames"))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let o = Config::from_toml_str(&old, "old.toml").unwrap();
+        assert_eq!((o.detector.relative_error, o.free_space.accumulate_frames), (0.0, 1));
     }
 
     #[test]

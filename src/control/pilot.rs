@@ -8,7 +8,7 @@ use super::navigator::{Navigator, Phase};
 use super::supervisor::{Decision, Supervisor};
 use super::{Geofence, Goal, VehicleState};
 use crate::baseline::DepthPlanner;
-use crate::config::{Config, FreeSpaceConfig, MemoryConfig};
+use crate::config::{Config, FreeSpaceConfig, MemoryConfig, PerceptionPart};
 use crate::flow::FlowField;
 use crate::geometry::Intrinsics;
 use crate::perception::detector::{DynamicDetector, Threat};
@@ -47,6 +47,8 @@ enum Planner {
 pub struct Pilot {
     detector: DynamicDetector,
     free_cfg: FreeSpaceConfig,
+    /// Flow summed over the frames of one sideways move, for free space.
+    accumulator: free_space::Accumulator,
     planner: Planner,
     dodge: DodgePlanner,
     supervisor: Supervisor,
@@ -86,6 +88,7 @@ impl Pilot {
         Self {
             detector: DynamicDetector::new(cfg.detector.clone()),
             free_cfg: cfg.free_space.clone(),
+            accumulator: Default::default(),
             planner,
             dodge: DodgePlanner::new(cfg.dodge.clone()),
             supervisor: Supervisor::new(cfg.supervisor.clone(), fence),
@@ -156,8 +159,33 @@ impl Pilot {
     /// Perception on one flow field: the detector (which needs every field, two running) and
     /// free space. `ego` is the camera motion over the interval the flow spans.
     pub fn perceive(&mut self, flow: &FlowField, intrinsics: &Intrinsics, ego: &EgoMotion) -> Percept {
-        let threat = self.detector.update(flow, intrinsics, ego);
-        let (free, blocked_sectors) = match free_space::analyse(flow, intrinsics, ego, &self.free_cfg) {
+        self.perceive_from([flow, flow, flow], intrinsics, ego)
+    }
+
+    /// [`Pilot::perceive`] with the parts in `oracle_for` fed `truth` instead of `flow` (the
+    /// simulator's ablation, `sim.oracle_for`).
+    pub fn perceive_ablated(
+        &mut self,
+        flow: &FlowField,
+        truth: &FlowField,
+        oracle_for: &[PerceptionPart],
+        intrinsics: &Intrinsics,
+        ego: &EgoMotion,
+    ) -> Percept {
+        let pick = |p| if oracle_for.contains(&p) { truth } else { flow };
+        let parts = [
+            pick(PerceptionPart::Detector),
+            pick(PerceptionPart::FreeSpace),
+            pick(PerceptionPart::Memory),
+        ];
+        self.perceive_from(parts, intrinsics, ego)
+    }
+
+    /// Percept from the flow each part gets: detector, free space, memory.
+    fn perceive_from(&mut self, [for_detector, for_free, flow]: [&FlowField; 3], intrinsics: &Intrinsics, ego: &EgoMotion) -> Percept {
+        let threat = self.detector.update(for_detector, intrinsics, ego);
+        let (summed, summed_ego) = self.accumulator.push(for_free, intrinsics, ego, &self.free_cfg);
+        let (free, blocked_sectors) = match free_space::analyse(&summed, intrinsics, &summed_ego, &self.free_cfg) {
             Ok((f, s)) => (f, Some(s)),
             Err(_) => (None, None),
         };
@@ -189,6 +217,7 @@ impl Pilot {
     /// consecutive frames is broken.
     pub fn flow_failed(&mut self) {
         self.detector.reset();
+        self.accumulator.reset();
     }
 
     /// Apply a percept that has arrived at `now`. Returns true when it started a dodge.
@@ -378,5 +407,48 @@ mod tests {
         let later = cfg.keep_s + 3.0;
         p.on_percept(later, &Percept::default(), &at(later));
         assert!(p.memory().is_empty());
+    }
+
+    #[test]
+    fn the_ablation_feeds_the_true_flow_only_to_the_parts_named() {
+        // The estimate sees nothing; the truth has a moving blob (flow across the static
+        // direction, uncertain) two frames running.
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let ego = EgoMotion::translating(Vector3::new(0.3, 0.0, 0.0));
+        let quiet = |t| FlowField::uniform(160, 120, t, 0.05, (-0.3, 0.0), 0.1);
+        let blob = |t| {
+            let mut f = quiet(t);
+            for r in 55..65 {
+                for c in 95..105 {
+                    f.v[r * 160 + c] = -12.0;
+                    f.sigma_u[r * 160 + c] = 3.0;
+                }
+            }
+            f
+        };
+        let threats = |parts: &[PerceptionPart]| {
+            let mut p = pilot();
+            (0..2)
+                .filter(|&i| {
+                    let t = 0.05 * (i + 1) as f64;
+                    p.perceive_ablated(&quiet(t), &blob(t), parts, &k, &ego).threat.is_some()
+                })
+                .count()
+        };
+        assert_eq!(threats(&[PerceptionPart::Detector]), 1, "the second frame running is a threat");
+        assert_eq!(threats(&[PerceptionPart::FreeSpace, PerceptionPart::Memory]), 0);
+        assert_eq!(threats(&[]), 0);
+        // Free space follows the flow it is given too: the estimate's uniform flow is all free.
+        let mut p = pilot();
+        let truth_wall = FlowField::uniform(160, 120, 0.05, 0.05, (-8.0, 0.0), 0.1);
+        let free_est = p
+            .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::Detector], &k, &ego)
+            .free;
+        assert!(free_est.is_some_and(|f| f.area_fraction > 0.9));
+        let mut p = pilot();
+        let free_true = p
+            .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::FreeSpace], &k, &ego)
+            .free;
+        assert!(free_true.is_none(), "a near wall everywhere: {free_true:?}");
     }
 }

@@ -34,6 +34,16 @@ pub struct Candidate {
     pub image_velocity: Vector2<f64>,
     pub area_fraction: f64,
     pub bbox_px: [usize; 4],
+    /// Centroid, pixels.
+    pub centre_px: [f64; 2],
+    /// Mean flow over the blob as measured (rotation included), pixels over the interval.
+    pub flow_px: [f64; 2],
+    /// Length of the mean unexplained flow over the mean of its lengths: 1 when every pixel
+    /// moves the same way (an object), near 0 for scattered estimation error.
+    pub coherence: f64,
+    pub mean_sigma_px: f64,
+    /// Mean length of the unexplained flow, pixels.
+    pub mean_independent_px: f64,
 }
 
 /// The flow at pixel `i` that the static scene cannot explain, pixels: gyro rotation removed,
@@ -181,11 +191,11 @@ fn dilate(mask: &[bool], w: usize, h: usize, radius: usize) -> Vec<bool> {
     out
 }
 
-/// The largest connected blob of moving-object pixels in one flow field: flow across the
-/// static epipolar direction over `min_flow_rad_s` where the flow is uncertain, looming
-/// pixels ([`looming`]) and the uncertain rim around those; None when it covers less than
-/// `min_area_fraction` of the image.
-pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Option<Candidate> {
+/// The connected blobs of moving-object pixels in one flow field, largest first: flow across
+/// the static epipolar direction over `min_flow_rad_s` where the flow is uncertain, looming
+/// pixels ([`looming`]) and the uncertain rim around those; blobs covering less than
+/// `min_area_fraction` of the image are left out.
+pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Vec<Candidate> {
     let (w, h) = (flow.width, flow.height);
     let thresh_px = cfg.min_flow_rad_s * k.fx * flow.dt_s;
     let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
@@ -194,6 +204,7 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
         .map(|i| independent_of(k, &ego.velocity_cam_m_s, (i % w) as f64 + 0.5, (i / w) as f64 + 0.5, d[i]))
         .collect();
     let thresh2 = thresh_px * thresh_px;
+    let rel2 = cfg.relative_error * cfg.relative_error;
     let loom = looming(flow, k, ego, &d, cfg);
     if tracing::enabled!(tracing::Level::TRACE) {
         tracing::trace!(t = flow.t, pixels = loom.iter().filter(|b| **b).count(), "looming");
@@ -211,20 +222,23 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
             let [a, b] = indep[i];
             let uncertain = flow.sigma(i) > cfg.min_sigma_px as f32;
             let joins = near_loom.as_ref().is_some_and(|n| n[i]);
-            inside && (loom[i] || (uncertain && (joins || a * a + b * b > thresh2)))
+            let d2 = d[i][0] * d[i][0] + d[i][1] * d[i][1];
+            inside && (loom[i] || (uncertain && (joins || a * a + b * b > thresh2.max(rel2 * d2))))
         })
         .collect();
     // Connected components (8-neighbour flood fill) on the hot mask.
     let mut seen = vec![false; w * h];
-    let mut best: Option<(usize, f64, f64, f64, f64, [usize; 4])> = None;
+    let mut out = Vec::new();
     let mut stack = Vec::new();
+    let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
     for start in 0..w * h {
         if !hot[start] || seen[start] {
             continue;
         }
         seen[start] = true;
         stack.push(start);
-        let (mut n, mut sx, mut sy, mut su, mut sv) = (0usize, 0.0, 0.0, 0.0, 0.0);
+        let (mut n, mut sx, mut sy, mut su, mut sv, mut sm) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut fu, mut fv, mut ss) = (0.0, 0.0, 0.0);
         let mut bb = [usize::MAX, usize::MAX, 0, 0];
         while let Some(i) = stack.pop() {
             let (c, r) = (i % w, i / w);
@@ -233,6 +247,10 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
             sy += r as f64 + 0.5;
             su += indep[i][0];
             sv += indep[i][1];
+            sm += indep[i][0].hypot(indep[i][1]);
+            fu += flow.u[i] as f64;
+            fv += flow.v[i] as f64;
+            ss += flow.sigma(i) as f64;
             bb = [bb[0].min(c), bb[1].min(r), bb[2].max(c + 1), bb[3].max(r + 1)];
             let mut push = |j: usize| {
                 if hot[j] && !seen[j] {
@@ -250,22 +268,29 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
                 }
             }
         }
-        if best.as_ref().is_none_or(|b| n > b.0) {
-            best = Some((n, sx, sy, su, sv, bb));
+        if n < min_px {
+            continue;
         }
+        let nf = n as f64;
+        out.push(Candidate {
+            centre: k.normalise(sx / nf, sy / nf),
+            image_velocity: Vector2::new(su / nf / k.fx / flow.dt_s, sv / nf / k.fy / flow.dt_s),
+            area_fraction: nf / (w * h) as f64,
+            bbox_px: bb,
+            centre_px: [sx / nf, sy / nf],
+            flow_px: [fu / nf, fv / nf],
+            coherence: (su.hypot(sv) / sm.max(1e-12)).min(1.0),
+            mean_sigma_px: ss / nf,
+            mean_independent_px: sm / nf,
+        });
     }
-    let (n, sx, sy, su, sv, bb) = best?;
-    let area_fraction = n as f64 / (w * h) as f64;
-    if area_fraction < cfg.min_area_fraction {
-        return None;
-    }
-    let nf = n as f64;
-    Some(Candidate {
-        centre: k.normalise(sx / nf, sy / nf),
-        image_velocity: Vector2::new(su / nf / k.fx / flow.dt_s, sv / nf / k.fy / flow.dt_s),
-        area_fraction,
-        bbox_px: bb,
-    })
+    out.sort_by(|a, b| b.area_fraction.total_cmp(&a.area_fraction));
+    out
+}
+
+/// The largest of [`blobs`], if any.
+pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Option<Candidate> {
+    blobs(flow, k, ego, cfg).into_iter().next()
 }
 
 /// Stateful two-frames-running filter over [`candidate`].
@@ -365,6 +390,18 @@ mod tests {
         f
     }
 
+    /// `f` with flow `(u, v)` (None: kept) and sigma 3 px over rows `rs`, columns `cs`.
+    fn paint(f: &mut FlowField, rs: std::ops::Range<usize>, cs: std::ops::Range<usize>, (u, v): (Option<f32>, Option<f32>)) {
+        for r in rs {
+            for c in cs.clone() {
+                let i = r * f.width + c;
+                f.u[i] = u.unwrap_or(f.u[i]);
+                f.v[i] = v.unwrap_or(f.v[i]);
+                f.sigma_u[i] = 3.0;
+            }
+        }
+    }
+
     #[test]
     fn fires_on_two_consecutive_frames_not_on_one() {
         let cfg = Config::default_config();
@@ -390,18 +427,47 @@ mod tests {
     }
 
     #[test]
+    fn flow_off_the_epipolar_direction_by_a_share_of_its_length_is_estimation_error_with_relative_error() {
+        // A near static surface whose estimated flow (15 px along the static direction) is off
+        // by 3 px across it: 20 % of its length, more than `min_flow_rad_s` makes at 15 Hz.
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut f = flow_with_blob(0.0, None);
+        paint(&mut f, 55..65, 95..105, (Some(-15.0), Some(3.0)));
+        let mut d = cfg.detector.clone();
+        assert!(candidate(&f, &k, &EGO, &d).is_some(), "without the allowance it is motion");
+        d.relative_error = 0.3;
+        assert!(candidate(&f, &k, &EGO, &d).is_none(), "20 % of the length is within 30 %");
+        // A thrown ball's flow runs across the epipolar direction: the allowance keeps it.
+        let ball = flow_with_blob(0.0, Some((100, 60)));
+        assert!(candidate(&ball, &k, &EGO, &d).is_some());
+    }
+
+    #[test]
+    fn every_blob_is_reported_largest_first() {
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut f = flow_with_blob(0.0, Some((100, 60)));
+        paint(&mut f, 20..24, 30..34, (None, Some(10.0)));
+        let b = blobs(&f, &k, &EGO, &cfg.detector);
+        assert_eq!(b.len(), 2, "{b:?}");
+        assert_eq!(b[0].bbox_px, [95, 55, 105, 65]);
+        assert_eq!(b[1].bbox_px, [30, 20, 34, 24]);
+        assert!((b[0].area_fraction - 100.0 / 19200.0).abs() < 1e-12);
+        assert!((b[0].centre_px[0] - 100.0).abs() < 1e-9 && (b[0].centre_px[1] - 60.0).abs() < 1e-9);
+        assert!((b[0].flow_px[1] + 12.0).abs() < 1e-9 && (b[1].flow_px[1] - 10.0).abs() < 1e-9);
+        assert!(b[0].coherence > 0.999 && (b[0].mean_sigma_px - 3.0).abs() < 1e-6);
+        assert_eq!(candidate(&f, &k, &EGO, &cfg.detector), Some(b[0].clone()));
+    }
+
+    #[test]
     fn a_near_static_obstacle_is_not_a_threat() {
         // Large, uncertain flow, but along the direction the camera's own motion gives static
         // points: a near tree seen during a sideways move.
         let cfg = Config::default_config();
         let k = Intrinsics::from_hfov(160, 120, 80.0);
         let mut f = flow_with_blob(0.0, None);
-        for r in 55..65 {
-            for c in 95..105 {
-                f.u[r * 160 + c] = -15.0;
-                f.sigma_u[r * 160 + c] = 3.0;
-            }
-        }
+        paint(&mut f, 55..65, 95..105, (Some(-15.0), None));
         assert!(candidate(&f, &k, &EGO, &cfg.detector).is_none());
         // The same blob with the camera at rest is unexplained motion.
         let still = EgoMotion {

@@ -142,6 +142,104 @@ pub(crate) fn dilate(m: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
     out
 }
 
+/// Derotated flow summed over the frames of one sustained sideways move (the exploratory
+/// move): the flow across the whole move, as if from one frame pair that many frames apart.
+/// Per frame, the translational flow of a point 3 m off is about half a pixel at 160 x 120 and
+/// exploration speed, the size of an estimator's error; summed over `accumulate_frames` frames
+/// it is several pixels, while independent errors grow only with the square root. The sum starts
+/// again when the camera's sideways velocity turns (more than 45 degrees) or drops below
+/// `min_lateral_speed_m_s`, or when a frame is missing ([`Accumulator::reset`]).
+#[derive(Clone, Debug, Default)]
+pub struct Accumulator {
+    /// Per frame: derotated flow, its sigma squared, the interval and the camera's translation
+    /// over it (camera frame, m).
+    frames: std::collections::VecDeque<Accumulated>,
+}
+
+#[derive(Clone, Debug)]
+struct Accumulated {
+    t: f64,
+    dt_s: f64,
+    u: Vec<f32>,
+    v: Vec<f32>,
+    var_u: Vec<f32>,
+    var_v: Vec<f32>,
+    translation_m: nalgebra::Vector3<f64>,
+}
+
+impl Accumulator {
+    pub fn reset(&mut self) {
+        self.frames.clear();
+    }
+
+    /// Frames in the present sum.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Add one frame's flow and return the summed field (valid at this frame's time, over the
+    /// summed interval, rotation removed, sigma the root of the mean variance) with the mean
+    /// motion over it (no rotation). With `accumulate_frames` 1 it is this frame's flow,
+    /// derotated.
+    pub fn push(&mut self, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &FreeSpaceConfig) -> (FlowField, EgoMotion) {
+        let n = flow.width * flow.height;
+        let lateral = |t: &nalgebra::Vector3<f64>| Vector2::new(t.x, t.y);
+        let translation_m = ego.velocity_cam_m_s * flow.dt_s;
+        let moving = ego.lateral_speed_m_s() >= cfg.min_lateral_speed_m_s;
+        let same_size = self.frames.front().is_none_or(|f| f.u.len() == n);
+        let along = self.frames.iter().map(|f| lateral(&f.translation_m)).sum::<Vector2<f64>>();
+        let turned = along.norm() > 0.0 && lateral(&translation_m).angle(&along) > std::f64::consts::FRAC_PI_4;
+        if !moving || !same_size || turned {
+            self.frames.clear();
+        }
+        let rot = ego.derotator(k, flow.dt_s);
+        let w = flow.width;
+        let (mut u, mut v) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for i in 0..n {
+            let [du, dv] = if cfg.derotate {
+                rot.apply((i % w) as f64 + 0.5, (i / w) as f64 + 0.5, flow.u[i] as f64, flow.v[i] as f64)
+            } else {
+                [flow.u[i] as f64, flow.v[i] as f64]
+            };
+            u.push(du as f32);
+            v.push(dv as f32);
+        }
+        self.frames.push_back(Accumulated {
+            t: flow.t,
+            dt_s: flow.dt_s,
+            u,
+            v,
+            var_u: flow.sigma_u.iter().map(|s| s * s).collect(),
+            var_v: flow.sigma_v.iter().map(|s| s * s).collect(),
+            translation_m,
+        });
+        while self.frames.len() > cfg.accumulate_frames.max(1) as usize {
+            self.frames.pop_front();
+        }
+        let m = self.frames.len() as f32;
+        let mut out = FlowField::uniform(flow.width, flow.height, flow.t, 0.0, (0.0, 0.0), 0.0);
+        let mut translation = nalgebra::Vector3::zeros();
+        for f in &self.frames {
+            out.dt_s += f.dt_s;
+            translation += f.translation_m;
+            for i in 0..n {
+                out.u[i] += f.u[i];
+                out.v[i] += f.v[i];
+                out.sigma_u[i] += f.var_u[i] / m;
+                out.sigma_v[i] += f.var_v[i] / m;
+            }
+        }
+        debug_assert!(self.frames.back().is_some_and(|f| f.t == flow.t));
+        out.sigma_u.iter_mut().chain(out.sigma_v.iter_mut()).for_each(|s| *s = s.sqrt());
+        let ego = EgoMotion::translating(translation / out.dt_s);
+        (out, ego)
+    }
+}
+
 /// Image sectors, by direction from the image centre: sector `i` covers directions (x right,
 /// y down) from -180 + 45 i to -135 + 45 i degrees.
 pub const SECTORS: usize = 8;
@@ -505,5 +603,98 @@ mod tests {
         )
         .unwrap()
         .is_none());
+    }
+
+    /// One frame of a camera moving sideways at `vx` m/s for `dt` s past a near wall (left
+    /// half, 1 m) and far background (right half, 10 m), with independent noise of `noise` px.
+    fn wall_and_far(k: &Intrinsics, vx: f64, dt: f64, noise: f64, rng: &mut crate::sim::rng::Rng, t: f64) -> FlowField {
+        let (w, h) = (k.width, k.height);
+        let mut f = FlowField::uniform(w, h, t, dt, (0.0, 0.0), 0.1);
+        for i in 0..w * h {
+            let z = if i % w < w / 2 { 1.0 } else { 10.0 };
+            // Static flow of a sideways move: -fx vx dt / Z (paper Eq. 1, no rotation).
+            f.u[i] = (-k.fx * vx * dt / z + noise * rng.range(-1.7, 1.7)) as f32;
+            f.v[i] = (noise * rng.range(-1.7, 1.7)) as f32;
+        }
+        f
+    }
+
+    #[test]
+    fn summed_flow_spans_the_whole_move_and_restarts_when_the_move_turns_or_stops() {
+        let k = Intrinsics::from_hfov(40, 30, 80.0);
+        let mut cfg = Config::default_config().free_space;
+        cfg.accumulate_frames = 4;
+        let mut rng = crate::sim::rng::Rng::new(3);
+        let ego = |vx: f64| EgoMotion::translating(Vector3::new(vx, 0.0, 0.0));
+        let mut acc = Accumulator::default();
+        let dt = 0.05;
+        let mut sum_u0 = 0.0;
+        for n in 1..=6 {
+            let f = wall_and_far(&k, 0.3, dt, 0.0, &mut rng, n as f64 * dt);
+            let (s, e) = acc.push(&f, &k, &ego(0.3), &cfg);
+            let frames = n.min(4);
+            assert_eq!(acc.len(), frames);
+            assert!((s.dt_s - frames as f64 * dt).abs() < 1e-12, "{}", s.dt_s);
+            assert_eq!(s.t, f.t);
+            assert!((e.velocity_cam_m_s.x - 0.3).abs() < 1e-12);
+            // The near wall's flow, summed: frames times one frame's.
+            sum_u0 = s.u[0];
+            assert!((s.u[0] - frames as f32 * f.u[0]).abs() < 1e-5, "{} against {}", s.u[0], f.u[0]);
+            assert!((s.sigma(0) - 0.1).abs() < 1e-6, "root mean variance of equal sigmas");
+        }
+        assert!(sum_u0 < -1.4, "four frames of 0.36 px: {sum_u0}");
+        // The move reverses: the sum starts again.
+        let f = wall_and_far(&k, -0.3, dt, 0.0, &mut rng, 0.4);
+        let (s, _) = acc.push(&f, &k, &ego(-0.3), &cfg);
+        assert_eq!(acc.len(), 1);
+        assert_eq!(s.u, f.u);
+        // Too slow to tell depth: starts again too.
+        acc.push(&f, &k, &ego(-0.3), &cfg);
+        assert_eq!(acc.len(), 2);
+        acc.push(&f, &k, &ego(-0.01), &cfg);
+        assert_eq!(acc.len(), 1);
+        // A field of another size starts again.
+        let small = FlowField::uniform(20, 15, 0.5, dt, (0.0, 0.0), 0.1);
+        acc.push(&small, &Intrinsics::from_hfov(20, 15, 80.0), &ego(-0.3), &cfg);
+        assert_eq!(acc.len(), 1);
+        acc.reset();
+        assert!(acc.is_empty());
+    }
+
+    #[test]
+    fn summed_flow_finds_the_far_half_that_one_noisy_frame_loses() {
+        // Per frame the far half moves 0.07 px and the wall 0.7 px, with noise of 0.3 px a
+        // component (an estimator's per-frame error at sub-pixel flow).
+        let k = Intrinsics::from_hfov(80, 60, 80.0);
+        let cfg_for = |n: u32| {
+            let mut c = Config::default_config().free_space;
+            c.accumulate_frames = n;
+            c
+        };
+        let far_share = |cfg: &FreeSpaceConfig| {
+            let mut rng = crate::sim::rng::Rng::new(11);
+            let mut acc = Accumulator::default();
+            let ego = EgoMotion::translating(Vector3::new(0.3, 0.0, 0.0));
+            let mut last = None;
+            for n in 0..8 {
+                let f = wall_and_far(&k, 0.3, 0.05, 0.3, &mut rng, n as f64 * 0.05);
+                let (s, e) = acc.push(&f, &k, &ego, cfg);
+                let mag = derotated_magnitude(&s, &k, &e, false);
+                let (mask, _) = free_mask(&s, &mag, threshold_px(&k, e.lateral_speed_m_s(), s.dt_s, cfg), cfg);
+                last = Some(mask);
+            }
+            let mask = last.unwrap();
+            let (w, h) = (k.width, k.height);
+            let right = (0..w * h).filter(|&i| i % w >= w / 2 && mask[i] == 255).count() as f64 / (w * h / 2) as f64;
+            let left = (0..w * h).filter(|&i| i % w < w / 2 && mask[i] == 255).count() as f64 / (w * h / 2) as f64;
+            (right, left)
+        };
+        let (right8, left8) = far_share(&cfg_for(8));
+        let (right1, left1) = far_share(&cfg_for(1));
+        assert!(right8 > 0.9 && left8 < 0.05, "summed over 8 frames: far {right8}, wall {left8}");
+        assert!(
+            right1 < 0.9 && left1 > 0.1,
+            "one frame is lost in its noise: far {right1}, wall {left1}"
+        );
     }
 }

@@ -284,6 +284,7 @@ pub fn run_recorded(
                             if let Method::MinNav { flow: kind, .. } = method {
                                 if kind != FlowKind::Oracle {
                                     debug_against_truth(&pair, &flow, &intr, &ego, cfg, kind);
+                                    debug_blobs(&scene, prev, &frame, &flow, &intr, &ego, &cfg.for_flow(kind).detector);
                                 }
                             }
                         }
@@ -294,7 +295,14 @@ pub fn run_recorded(
                                 ego,
                             });
                         }
-                        percept.percept = pilot.perceive(&flow, &intr, &ego);
+                        let oracle_for = &cfg.sim.oracle_for;
+                        let truth_flow = (!oracle_for.is_empty())
+                            .then(|| crate::flow::oracle::OracleFlow::new(&cfg.flow).estimate(&pair).ok())
+                            .flatten();
+                        percept.percept = match &truth_flow {
+                            Some(tf) => pilot.perceive_ablated(&flow, tf, oracle_for, &intr, &ego),
+                            None => pilot.perceive(&flow, &intr, &ego),
+                        };
                         if let Some(rec) = rec {
                             rec.annotations(flow.t, percept.percept.free.as_ref(), percept.percept.threat.as_ref());
                         }
@@ -465,6 +473,50 @@ fn debug_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, ego: 
         candidate_true = ?cand(&truth, &det_true),
         "against truth"
     );
+}
+
+/// Debug log: every detector blob of the estimated flow with its features, and how many pixels
+/// of a moving object (in either frame) its box, grown by 3 px, holds: to tune the detector
+/// against estimation error.
+fn debug_blobs(
+    scene: &Scene,
+    prev: &Frame,
+    frame: &Frame,
+    flow: &FlowField,
+    k: &Intrinsics,
+    ego: &EgoMotion,
+    cfg: &crate::config::DetectorConfig,
+) {
+    let w = flow.width;
+    let dynamic = |f: &Frame, i: usize| f.object[i] != u16::MAX && scene.objects[f.object[i] as usize].category == Category::Dynamic;
+    let any_dyn = (0..w * flow.height).filter(|&i| dynamic(prev, i) || dynamic(frame, i)).count();
+    for b in crate::perception::detector::blobs(flow, k, ego, cfg) {
+        let [c0, r0, c1, r1] = b.bbox_px;
+        let (c0, r0, c1, r1) = (
+            c0.saturating_sub(3),
+            r0.saturating_sub(3),
+            (c1 + 3).min(w),
+            (r1 + 3).min(flow.height),
+        );
+        let dyn_px = (r0..r1)
+            .flat_map(|r| (c0..c1).map(move |c| r * w + c))
+            .filter(|&i| dynamic(prev, i) || dynamic(frame, i))
+            .count();
+        tracing::debug!(
+            t = flow.t,
+            cx = b.centre_px[0],
+            cy = b.centre_px[1],
+            fu = b.flow_px[0],
+            fv = b.flow_px[1],
+            area = b.area_fraction,
+            coherence = b.coherence,
+            sigma = b.mean_sigma_px,
+            indep = b.mean_independent_px,
+            dyn_px,
+            any_dyn,
+            "blob"
+        );
+    }
 }
 
 /// Debug log: how moving and static objects look to the detector (flow the static scene cannot
