@@ -154,6 +154,12 @@ pub struct FreeSpaceConfig {
     /// the value for configs written before the key, so their recordings replay the same).
     #[serde(default = "one")]
     pub accumulate_frames: u32,
+    /// Free space is found in flow estimated from the frame this many frames back to the
+    /// present one (the simulator; 1: consecutive frames, and the value for configs written
+    /// before the key). Unlike a sum of per-frame flows, whose errors repeat from frame to
+    /// frame, the estimator sees the whole displacement.
+    #[serde(default = "one")]
+    pub baseline_frames: u32,
     /// Free also below this fraction of the flow at `relative_percentile` (0-1) of the image:
     /// what lies well behind the nearest structure counts as free.
     pub relative_fraction: f64,
@@ -253,6 +259,11 @@ pub struct MemoryConfig {
     /// The far side of what is seen never is: this much behind each point, along its ray,
     /// is remembered as occupied too.
     pub shadow_m: f64,
+    /// Depth from the flow summed over the frames of one sideways move (as free space sums
+    /// it, `free_space.accumulate_frames`) rather than from each frame's: a longer baseline.
+    /// Off for configs written before the key.
+    #[serde(default)]
+    pub from_summed_flow: bool,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -530,6 +541,21 @@ impl Config {
         c
     }
 
+    /// Keys only the closed-loop simulator (`minnav sim`, `bench`) implements, set away from
+    /// their neutral value: what `fly`, `sitl` and `replay` refuse, naming the fix.
+    pub fn simulator_only_keys(&self) -> Result<(), String> {
+        if self.free_space.baseline_frames > 1 {
+            return Err(format!(
+                "free_space.baseline_frames = {} is implemented by the simulator only (its flow from frames further apart is neither estimated onboard nor recorded). Fix: set it to 1",
+                self.free_space.baseline_frames
+            ));
+        }
+        if !self.sim.oracle_for.is_empty() {
+            return Err("sim.oracle_for is the simulator's ablation: it needs the renderer's true flow. Fix: set it to []".into());
+        }
+        Ok(())
+    }
+
     /// The shipped defaults (`config/default.toml`, compiled in).
     pub fn default_config() -> Self {
         Self::from_toml_str(include_str!("../config/default.toml"), "config/default.toml").expect("config/default.toml is valid")
@@ -648,6 +674,7 @@ impl Config {
         range("free_space.relative_fraction", fs.relative_fraction, 0.0, 1.0)?;
         range("free_space.relative_percentile", fs.relative_percentile, 0.0, 1.0)?;
         range("free_space.accumulate_frames", fs.accumulate_frames as f64, 1.0, 100.0)?;
+        range("free_space.baseline_frames", fs.baseline_frames as f64, 1.0, 100.0)?;
         let d = &self.detector;
         // The keys a flow source may set, checked under the name they were given.
         macro_rules! detector_keys {
@@ -944,6 +971,22 @@ mod tests {
             .join("\n");
         let o = Config::from_toml_str(&old, "old.toml").unwrap();
         assert_eq!((o.detector.relative_error, o.free_space.accumulate_frames), (0.0, 1));
+    }
+
+    #[test]
+    fn keys_only_the_simulator_implements_are_named_with_their_fix() {
+        let mut c = Config::default_config();
+        assert_eq!(c.simulator_only_keys(), Ok(()));
+        c.free_space.baseline_frames = 5;
+        let e = c.simulator_only_keys().unwrap_err();
+        assert!(e.contains("free_space.baseline_frames = 5") && e.contains("set it to 1"), "{e}");
+        c.free_space.baseline_frames = 1;
+        c.sim.oracle_for = vec![PerceptionPart::Detector];
+        let e = c.simulator_only_keys().unwrap_err();
+        assert!(e.contains("sim.oracle_for") && e.contains("[]"), "{e}");
+        let bad = include_str!("../config/default.toml").replace("oracle_for = []", "oracle_for = [\"detectr\"]");
+        let e = Config::from_toml_str(&bad, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("detectr") && e.contains("free_space"), "{e}");
     }
 
     #[test]

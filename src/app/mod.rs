@@ -577,6 +577,7 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
         .open()
         .with_context(|| format!("fly.camera_source = {:?}", cfg.fly.camera_source))?;
     let est = crate::flow::build(cfg.fly.flow, &cfg.flow).context("building the flow estimator")?;
+    cfg.simulator_only_keys().map_err(anyhow::Error::msg)?;
     if cfg.fly.flow == crate::flow::FlowKind::Oracle {
         anyhow::bail!("fly.flow = \"oracle\" needs the simulator's ground truth; use \"dis\" on a real camera (or minnav sitl)");
     }

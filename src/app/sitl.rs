@@ -62,6 +62,7 @@ const MAX_EXTRAPOLATION_S: f64 = 0.1;
 /// `Ok(())` for success or `Err(reason)`.
 pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Summary, Result<(), String>)> {
     let epoch = Instant::now();
+    cfg.simulator_only_keys().map_err(anyhow::Error::msg)?;
     let est = crate::flow::build(opts.flow, &cfg.flow)?;
     let recorder = opts.record.as_ref().map(RecordTo::start).transpose()?;
     let rec = recorder.as_ref().map(|r| r.handle());

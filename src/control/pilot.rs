@@ -49,6 +49,9 @@ pub struct Pilot {
     free_cfg: FreeSpaceConfig,
     /// Flow summed over the frames of one sideways move, for free space.
     accumulator: free_space::Accumulator,
+    /// The same for the memory's flow (`memory.from_summed_flow`; the ablation may give it
+    /// other flow than free space).
+    memory_accumulator: free_space::Accumulator,
     planner: Planner,
     dodge: DodgePlanner,
     supervisor: Supervisor,
@@ -89,6 +92,7 @@ impl Pilot {
             detector: DynamicDetector::new(cfg.detector.clone()),
             free_cfg: cfg.free_space.clone(),
             accumulator: Default::default(),
+            memory_accumulator: Default::default(),
             planner,
             dodge: DodgePlanner::new(cfg.dodge.clone()),
             supervisor: Supervisor::new(cfg.supervisor.clone(), fence),
@@ -159,16 +163,29 @@ impl Pilot {
     /// Perception on one flow field: the detector (which needs every field, two running) and
     /// free space. `ego` is the camera motion over the interval the flow spans.
     pub fn perceive(&mut self, flow: &FlowField, intrinsics: &Intrinsics, ego: &EgoMotion) -> Percept {
-        self.perceive_from([flow, flow, flow], intrinsics, ego)
+        self.perceive_from([flow, flow, flow], None, intrinsics, ego)
     }
 
-    /// [`Pilot::perceive`] with the parts in `oracle_for` fed `truth` instead of `flow` (the
-    /// simulator's ablation, `sim.oracle_for`).
+    /// [`Pilot::perceive`] with free space found in `long`: flow from a frame
+    /// `free_space.baseline_frames` back to this one, with the camera's motion over that span.
+    pub fn perceive_long(
+        &mut self,
+        flow: &FlowField,
+        long: Option<(&FlowField, &EgoMotion)>,
+        intrinsics: &Intrinsics,
+        ego: &EgoMotion,
+    ) -> Percept {
+        self.perceive_from([flow, flow, flow], long, intrinsics, ego)
+    }
+
+    /// [`Pilot::perceive_long`] with the parts in `oracle_for` fed `truth` instead of `flow`
+    /// (the simulator's ablation, `sim.oracle_for`; the caller picks `long` the same way).
     pub fn perceive_ablated(
         &mut self,
         flow: &FlowField,
         truth: &FlowField,
         oracle_for: &[PerceptionPart],
+        long: Option<(&FlowField, &EgoMotion)>,
         intrinsics: &Intrinsics,
         ego: &EgoMotion,
     ) -> Percept {
@@ -178,13 +195,23 @@ impl Pilot {
             pick(PerceptionPart::FreeSpace),
             pick(PerceptionPart::Memory),
         ];
-        self.perceive_from(parts, intrinsics, ego)
+        self.perceive_from(parts, long, intrinsics, ego)
     }
 
-    /// Percept from the flow each part gets: detector, free space, memory.
-    fn perceive_from(&mut self, [for_detector, for_free, flow]: [&FlowField; 3], intrinsics: &Intrinsics, ego: &EgoMotion) -> Percept {
+    /// Percept from the flow each part gets: detector, free space, memory; free space from
+    /// `long` where given.
+    fn perceive_from(
+        &mut self,
+        [for_detector, for_free, flow]: [&FlowField; 3],
+        long: Option<(&FlowField, &EgoMotion)>,
+        intrinsics: &Intrinsics,
+        ego: &EgoMotion,
+    ) -> Percept {
         let threat = self.detector.update(for_detector, intrinsics, ego);
-        let (summed, summed_ego) = self.accumulator.push(for_free, intrinsics, ego, &self.free_cfg);
+        let (summed, summed_ego) = match long {
+            Some((f, e)) => (f.clone(), *e),
+            None => self.accumulator.push(for_free, intrinsics, ego, &self.free_cfg),
+        };
         let (free, blocked_sectors) = match free_space::analyse(&summed, intrinsics, &summed_ego, &self.free_cfg) {
             Ok((f, s)) => (f, Some(s)),
             Err(_) => (None, None),
@@ -200,7 +227,19 @@ impl Pilot {
                     .iter()
                     .map(|b| [b[0].saturating_sub(grow), b[1].saturating_sub(grow), b[2] + grow, b[3] + grow])
                     .collect();
-                parallax::near_points(flow, intrinsics, ego, &self.memory_cfg, self.free_cfg.max_sigma_px, &exclude)
+                if self.memory_cfg.from_summed_flow {
+                    let (summed, summed_ego) = self.memory_accumulator.push(flow, intrinsics, ego, &self.free_cfg);
+                    parallax::near_points(
+                        &summed,
+                        intrinsics,
+                        &summed_ego,
+                        &self.memory_cfg,
+                        self.free_cfg.max_sigma_px,
+                        &exclude,
+                    )
+                } else {
+                    parallax::near_points(flow, intrinsics, ego, &self.memory_cfg, self.free_cfg.max_sigma_px, &exclude)
+                }
             }
             Planner::Depth(_) => NearPoints::default(),
         };
@@ -218,6 +257,7 @@ impl Pilot {
     pub fn flow_failed(&mut self) {
         self.detector.reset();
         self.accumulator.reset();
+        self.memory_accumulator.reset();
     }
 
     /// Apply a percept that has arrived at `now`. Returns true when it started a dodge.
@@ -431,7 +471,7 @@ mod tests {
             (0..2)
                 .filter(|&i| {
                     let t = 0.05 * (i + 1) as f64;
-                    p.perceive_ablated(&quiet(t), &blob(t), parts, &k, &ego).threat.is_some()
+                    p.perceive_ablated(&quiet(t), &blob(t), parts, None, &k, &ego).threat.is_some()
                 })
                 .count()
         };
@@ -442,12 +482,12 @@ mod tests {
         let mut p = pilot();
         let truth_wall = FlowField::uniform(160, 120, 0.05, 0.05, (-8.0, 0.0), 0.1);
         let free_est = p
-            .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::Detector], &k, &ego)
+            .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::Detector], None, &k, &ego)
             .free;
         assert!(free_est.is_some_and(|f| f.area_fraction > 0.9));
         let mut p = pilot();
         let free_true = p
-            .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::FreeSpace], &k, &ego)
+            .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::FreeSpace], None, &k, &ego)
             .free;
         assert!(free_true.is_none(), "a near wall everywhere: {free_true:?}");
     }

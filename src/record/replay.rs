@@ -164,6 +164,10 @@ pub fn replay(rec: &Recording, cfg: &Config, out: Option<&RecordHandle>) -> Resu
         Method::MinNav { flow, explore } => (flow, explore),
         Method::DepthBaseline => return Err(ReplayError::DepthBaseline { path: rec.path.clone() }),
     };
+    cfg.simulator_only_keys().map_err(|message| ReplayError::BadSetup {
+        path: rec.path.clone(),
+        message: format!("the replay config: {message}"),
+    })?;
     let recorded_config = metadata.get("minnav").and_then(|m| m.get("config"));
     let mut report = ReplayReport {
         same_config: recorded_config.is_some_and(|c| toml::from_str::<Config>(c).is_ok_and(|rc| rc == *cfg)),

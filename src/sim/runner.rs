@@ -216,6 +216,9 @@ pub fn run_recorded(
     let dt = 1.0 / cfg.sim.physics_rate_hz;
     let frame_every = (cfg.sim.physics_rate_hz / cfg.camera.rate_hz).round().max(1.0) as u64;
     let mut prev_frame: Option<Frame> = None;
+    // Frames back to the one `free_space.baseline_frames` ago (free space's longer baseline).
+    let baseline = cfg.free_space.baseline_frames.max(1) as usize;
+    let mut history: VecDeque<Frame> = VecDeque::new();
     let mut pending: VecDeque<Pending> = VecDeque::new();
     let mut path = 0.0;
     let mut min_clear = f64::INFINITY;
@@ -255,16 +258,8 @@ pub fn run_recorded(
             if let (Some(est), Some(prev)) = (estimator.as_mut(), prev_frame.as_ref()) {
                 let truth = true_flow(prev, &frame);
                 let pair = FramePair {
-                    prev: Gray {
-                        width: intr.width,
-                        height: intr.height,
-                        data: &prev.image,
-                    },
-                    next: Gray {
-                        width: intr.width,
-                        height: intr.height,
-                        data: &frame.image,
-                    },
+                    prev: gray(&intr, &prev.image),
+                    next: gray(&intr, &frame.image),
                     t_prev: prev.t,
                     t_next: frame.t,
                     truth: Some(&truth),
@@ -273,12 +268,7 @@ pub fn run_recorded(
                     Ok(flow) => {
                         // Mean velocity over the interval the flow spans (telemetry), in the
                         // camera frame; rotation as a gyro integrates it.
-                        let dtf = frame.t - prev.t;
-                        let ego = EgoMotion {
-                            velocity_cam_m_s: prev.pose.rot_world_from_camera().inverse()
-                                * ((frame.pose.position_ned_m - prev.pose.position_ned_m) / dtf),
-                            omega_cam_rad_s: camera_angular_velocity(&prev.pose, &frame.pose, dtf),
-                        };
+                        let ego = ego_between(prev, &frame);
                         if tracing::enabled!(tracing::Level::DEBUG) {
                             debug_dynamic(&scene, prev, &flow, &intr, &ego, &cfg.detector);
                             if let Method::MinNav { flow: kind, .. } = method {
@@ -299,9 +289,47 @@ pub fn run_recorded(
                         let truth_flow = (!oracle_for.is_empty())
                             .then(|| crate::flow::oracle::OracleFlow::new(&cfg.flow).estimate(&pair).ok())
                             .flatten();
+                        // Free space's flow from the frame `baseline` back, when there is one.
+                        let long = history
+                            .front()
+                            .filter(|_| history.len() == baseline)
+                            .and_then(|far| {
+                                let truth = true_flow(far, &frame);
+                                let pair = FramePair {
+                                    prev: gray(&intr, &far.image),
+                                    t_prev: far.t,
+                                    truth: Some(&truth),
+                                    ..pair
+                                };
+                                let f = if oracle_for.contains(&crate::config::PerceptionPart::FreeSpace) {
+                                    crate::flow::oracle::OracleFlow::new(&cfg.flow).estimate(&pair)
+                                } else {
+                                    est.estimate(&pair)
+                                };
+                                let ego = ego_between(far, &frame);
+                                let dtl = frame.t - far.t;
+                                if tracing::enabled!(tracing::Level::DEBUG) {
+                                    if let (Ok(est_f), Ok(true_f)) = (&f, crate::flow::oracle::OracleFlow::new(&cfg.flow).estimate(&pair)) {
+                                        let free = |f: &FlowField| {
+                                            crate::perception::free_space::analyse(f, &intr, &ego, &cfg.free_space)
+                                                .ok()
+                                                .and_then(|(f, _)| f)
+                                                .map(|f| (f.centre, f.area_fraction))
+                                        };
+                                        let n = f32::max(1.0, (est_f.width * est_f.height) as f32);
+                                        let epe: f32 = (0..est_f.u.len())
+                                            .map(|i| (est_f.u[i] - true_f.u[i]).hypot(est_f.v[i] - true_f.v[i]))
+                                            .sum::<f32>()
+                                            / n;
+                                        tracing::debug!(t = frame.t, span_s = dtl, epe, free_est = ?free(est_f), free_true = ?free(&true_f), "long baseline against truth");
+                                    }
+                                }
+                                f.ok().map(|f| (f, ego))
+                            });
+                        let long = long.as_ref().map(|(f, e)| (f, e));
                         percept.percept = match &truth_flow {
-                            Some(tf) => pilot.perceive_ablated(&flow, tf, oracle_for, &intr, &ego),
-                            None => pilot.perceive(&flow, &intr, &ego),
+                            Some(tf) => pilot.perceive_ablated(&flow, tf, oracle_for, long, &intr, &ego),
+                            None => pilot.perceive_long(&flow, long, &intr, &ego),
                         };
                         if let Some(rec) = rec {
                             rec.annotations(flow.t, percept.percept.free.as_ref(), percept.percept.threat.as_ref());
@@ -329,6 +357,12 @@ pub fn run_recorded(
                 );
             }
             pending.push_back(percept);
+            if baseline > 1 {
+                history.push_back(frame.clone());
+                while history.len() > baseline {
+                    history.pop_front();
+                }
+            }
             prev_frame = Some(frame);
         }
         // Percepts whose latency has elapsed.
@@ -410,6 +444,25 @@ pub fn run_recorded(
         trajectory: traj,
         throw_paths: scene.throws.iter().map(|t| t.path.clone()).collect(),
         events,
+    }
+}
+
+/// The camera's mean velocity (telemetry) from frame `a` to frame `b`, in `a`'s camera frame,
+/// and its rotation over that span as a gyro integrates it.
+fn ego_between(a: &Frame, b: &Frame) -> EgoMotion {
+    let dt = b.t - a.t;
+    EgoMotion {
+        velocity_cam_m_s: a.pose.rot_world_from_camera().inverse() * ((b.pose.position_ned_m - a.pose.position_ned_m) / dt),
+        omega_cam_rad_s: camera_angular_velocity(&a.pose, &b.pose, dt),
+    }
+}
+
+/// A rendered frame's image as the estimators take it.
+fn gray<'a>(k: &Intrinsics, data: &'a [u8]) -> Gray<'a> {
+    Gray {
+        width: k.width,
+        height: k.height,
+        data,
     }
 }
 
@@ -571,4 +624,42 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics,
         static_rate_max = static_abs_rate.last().copied().unwrap_or(0.0),
         "detector view"
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The free-space thresholds of the first `seconds` of seed 0, oracle flow, with free space
+    /// found over `baseline` frames.
+    fn thresholds(baseline: u32, seconds: f64) -> Vec<f64> {
+        let mut cfg = Config::default_config();
+        cfg.sim.time_limit_s = seconds;
+        cfg.free_space.baseline_frames = baseline;
+        let s = Scenario::generate(0);
+        let mut out = Vec::new();
+        let mut hook = |_: &Frame, _: Option<&FlowField>, free: Option<&FreeSpace>, _: Option<&Threat>| {
+            out.extend(free.map(|f| f.threshold_px));
+        };
+        let r = run(
+            &s,
+            &cfg,
+            Method::MinNav {
+                flow: FlowKind::Oracle,
+                explore: true,
+            },
+            Some(&mut hook),
+        );
+        assert!(r.frames > 20, "{r:?}");
+        out
+    }
+
+    #[test]
+    fn free_space_over_a_longer_baseline_uses_flow_across_that_many_frames() {
+        // The threshold is the flow a point at clear_distance_m makes over the interval the
+        // flow spans: five frames' worth of the exploratory move, not one.
+        let max = |v: Vec<f64>| v.into_iter().fold(0.0, f64::max);
+        let (one, five) = (max(thresholds(1, 2.0)), max(thresholds(5, 2.0)));
+        assert!(one > 0.0 && five > 3.0 * one, "one frame {one} px, five frames {five} px");
+    }
 }
