@@ -363,6 +363,10 @@ mod tests {
     }
 
     fn pilot() -> Pilot {
+        pilot_with(&Config::default_config())
+    }
+
+    fn pilot_with(cfg: &Config) -> Pilot {
         let goal = Goal {
             start: Point3::new(0.0, 0.0, -1.2),
             heading_rad: 0.0,
@@ -372,7 +376,7 @@ mod tests {
             min: Point3::new(-1.0, -2.0, -3.5),
             max: Point3::new(13.0, 2.0, -0.2),
         };
-        Pilot::minnav(&Config::default_config(), goal, fence, true, 0.0)
+        Pilot::minnav(cfg, goal, fence, true, 0.0)
     }
 
     #[test]
@@ -490,5 +494,30 @@ mod tests {
             .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::FreeSpace], None, &k, &ego)
             .free;
         assert!(free_true.is_none(), "a near wall everywhere: {free_true:?}");
+    }
+
+    #[test]
+    fn memory_depth_from_summed_flow_spans_the_sideways_move() {
+        // A fronto-parallel wall 1.2 m ahead, the camera moving right at 0.3 m/s: each frame's
+        // exact flow is -fx 0.3 dt / 1.2 px.
+        let k = Intrinsics::from_hfov(80, 60, 80.0);
+        let ego = EgoMotion::translating(Vector3::new(0.3, 0.0, 0.0));
+        let dt = 0.05;
+        let frame = |i: usize| FlowField::uniform(80, 60, 1.0 + dt * i as f64, dt, ((-k.fx * 0.3 * dt / 1.2) as f32, 0.0), 0.05);
+        let near_after = |summed: bool| {
+            let mut cfg = Config::default_config();
+            cfg.memory.from_summed_flow = summed;
+            cfg.free_space.accumulate_frames = 4;
+            let mut p = pilot_with(&cfg);
+            (1..=4).map(|i| p.perceive(&frame(i), &k, &ego).near).last().unwrap()
+        };
+        let (one, four) = (near_after(false), near_after(true));
+        // Seen from the first frame of what each used: the last frame's, or the first of four.
+        assert!((one.t - (1.0 + 3.0 * dt)).abs() < 1e-9, "{}", one.t);
+        assert!((four.t - 1.0).abs() < 1e-9, "{}", four.t);
+        for n in [&one, &four] {
+            assert!(!n.points_cam.is_empty());
+            assert!(n.points_cam.iter().all(|p| (p[2] - 1.2).abs() < 0.01), "{:?}", &n.points_cam[..3]);
+        }
     }
 }
