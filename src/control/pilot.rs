@@ -208,11 +208,17 @@ impl Pilot {
         ego: &EgoMotion,
     ) -> Percept {
         let threat = self.detector.update(for_detector, intrinsics, ego);
-        let (summed, summed_ego) = match long {
-            Some((f, e)) => (f.clone(), *e),
-            None => self.accumulator.push(for_free, intrinsics, ego, &self.free_cfg),
+        let analysed = match long {
+            Some((f, e)) => free_space::analyse(f, intrinsics, e, &self.free_cfg),
+            // One frame: its own flow, derotated inside (the sum of one frame rounds the
+            // derotated flow to f32 first).
+            None if self.free_cfg.accumulate_frames <= 1 => free_space::analyse(for_free, intrinsics, ego, &self.free_cfg),
+            None => {
+                let (summed, summed_ego) = self.accumulator.push(for_free, intrinsics, ego, &self.free_cfg);
+                free_space::analyse(&summed, intrinsics, &summed_ego, &self.free_cfg)
+            }
         };
-        let (free, blocked_sectors) = match free_space::analyse(&summed, intrinsics, &summed_ego, &self.free_cfg) {
+        let (free, blocked_sectors) = match analysed {
             Ok((f, s)) => (f, Some(s)),
             Err(_) => (None, None),
         };
