@@ -963,14 +963,24 @@ mod tests {
         assert!(e.contains("detector.dis.min_sigma_px"), "{e}");
         let e = with("[detector.dis]\nmin_sigma = 2.0").unwrap_err().to_string();
         assert!(e.contains("min_sigma"), "{e}");
-        // Configs written before `relative_error` and `accumulate_frames` read as before.
+        // Configs written before these keys read as before.
+        let newer = [
+            "relative_error",
+            "accumulate_frames",
+            "baseline_frames",
+            "oracle_for",
+            "from_summed_flow",
+        ];
         let old = base
             .lines()
-            .filter(|l| !l.starts_with("relative_error") && !l.starts_with("accumulate_frames"))
+            .filter(|l| !newer.iter().any(|k| l.starts_with(k)))
             .collect::<Vec<_>>()
             .join("\n");
         let o = Config::from_toml_str(&old, "old.toml").unwrap();
         assert_eq!((o.detector.relative_error, o.free_space.accumulate_frames), (0.0, 1));
+        assert_eq!(o.free_space.baseline_frames, 1);
+        assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow);
+        assert_eq!(o, plain, "the shipped defaults are those values");
     }
 
     #[test]
