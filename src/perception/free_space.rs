@@ -146,7 +146,9 @@ pub(crate) fn dilate(m: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
 /// move): the flow across the whole move, as if from one frame pair that many frames apart.
 /// Per frame, the translational flow of a point 3 m off is about half a pixel at 160 x 120 and
 /// exploration speed, the size of an estimator's error; summed over `accumulate_frames` frames
-/// it is several pixels, while independent errors grow only with the square root. The sum starts
+/// it is several pixels, while independent errors grow only with the square root (the flow
+/// network's are not independent: they repeat from frame to frame, models/MODEL_CARD.md). The
+/// sum starts
 /// again when the camera's sideways velocity turns (more than 45 degrees) or drops below
 /// `min_lateral_speed_m_s`, or when a frame is missing ([`Accumulator::reset`]).
 #[derive(Clone, Debug, Default)]
