@@ -148,9 +148,8 @@ pub(crate) fn dilate(m: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
 /// exploration speed, the size of an estimator's error; summed over `accumulate_frames` frames
 /// it is several pixels, while independent errors grow only with the square root (the flow
 /// network's are not independent: they repeat from frame to frame, models/MODEL_CARD.md). The
-/// sum starts
-/// again when the camera's sideways velocity turns (more than 45 degrees) or drops below
-/// `min_lateral_speed_m_s`, or when a frame is missing ([`Accumulator::reset`]).
+/// sum starts again when the camera's sideways velocity turns (more than 45 degrees) or drops
+/// below `min_lateral_speed_m_s`, or when a frame is missing ([`Accumulator::reset`]).
 #[derive(Clone, Debug, Default)]
 pub struct Accumulator {
     /// Per frame: derotated flow, its sigma squared, the interval and the camera's translation
