@@ -49,8 +49,8 @@ pub struct Pilot {
     free_cfg: FreeSpaceConfig,
     /// Flow summed over the frames of one sideways move, for free space.
     accumulator: free_space::Accumulator,
-    /// The same for the memory's flow (`memory.from_summed_flow`; the ablation may give it
-    /// other flow than free space).
+    /// The same for the memory's flow (`memory.from_summed_flow`) when free space's sum is not
+    /// it: the ablation gave the two other flows, or free space does not sum.
     memory_accumulator: free_space::Accumulator,
     planner: Planner,
     dodge: DodgePlanner,
@@ -208,15 +208,14 @@ impl Pilot {
         ego: &EgoMotion,
     ) -> Percept {
         let threat = self.detector.update(for_detector, intrinsics, ego);
-        let analysed = match long {
-            Some((f, e)) => free_space::analyse(f, intrinsics, e, &self.free_cfg),
-            // One frame: its own flow, derotated inside (the sum of one frame rounds the
-            // derotated flow to f32 first).
-            None if self.free_cfg.accumulate_frames <= 1 => free_space::analyse(for_free, intrinsics, ego, &self.free_cfg),
-            None => {
-                let (summed, summed_ego) = self.accumulator.push(for_free, intrinsics, ego, &self.free_cfg);
-                free_space::analyse(&summed, intrinsics, &summed_ego, &self.free_cfg)
-            }
+        // One frame: its own flow, derotated inside (the sum of one frame rounds the derotated
+        // flow to f32 first).
+        let summed_free = (long.is_none() && self.free_cfg.accumulate_frames > 1)
+            .then(|| self.accumulator.push(for_free, intrinsics, ego, &self.free_cfg));
+        let analysed = match (long, &summed_free) {
+            (Some((f, e)), _) => free_space::analyse(f, intrinsics, e, &self.free_cfg),
+            (None, Some((f, e))) => free_space::analyse(f, intrinsics, e, &self.free_cfg),
+            (None, None) => free_space::analyse(for_free, intrinsics, ego, &self.free_cfg),
         };
         let (free, blocked_sectors) = match analysed {
             Ok((f, s)) => (f, Some(s)),
@@ -233,18 +232,19 @@ impl Pilot {
                     .iter()
                     .map(|b| [b[0].saturating_sub(grow), b[1].saturating_sub(grow), b[2] + grow, b[3] + grow])
                     .collect();
-                if self.memory_cfg.from_summed_flow {
-                    let (summed, summed_ego) = self.memory_accumulator.push(flow, intrinsics, ego, &self.free_cfg);
-                    parallax::near_points(
-                        &summed,
-                        intrinsics,
-                        &summed_ego,
-                        &self.memory_cfg,
-                        self.free_cfg.max_sigma_px,
-                        &exclude,
-                    )
-                } else {
-                    parallax::near_points(flow, intrinsics, ego, &self.memory_cfg, self.free_cfg.max_sigma_px, &exclude)
+                let sigma = self.free_cfg.max_sigma_px;
+                match &summed_free {
+                    _ if !self.memory_cfg.from_summed_flow => {
+                        parallax::near_points(flow, intrinsics, ego, &self.memory_cfg, sigma, &exclude)
+                    }
+                    // Free space's sum, when it sums the same flow every frame.
+                    Some((f, e)) if std::ptr::eq(for_free, flow) && self.free_cfg.baseline_frames <= 1 => {
+                        parallax::near_points(f, intrinsics, e, &self.memory_cfg, sigma, &exclude)
+                    }
+                    _ => {
+                        let (f, e) = self.memory_accumulator.push(flow, intrinsics, ego, &self.free_cfg);
+                        parallax::near_points(&f, intrinsics, &e, &self.memory_cfg, sigma, &exclude)
+                    }
                 }
             }
             Planner::Depth(_) => NearPoints::default(),

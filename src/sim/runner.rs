@@ -215,8 +215,8 @@ pub fn run_recorded(
     let want_image = estimator.as_ref().is_some_and(|e| e.needs_images()) || hook.is_some() || rec.is_some();
     let dt = 1.0 / cfg.sim.physics_rate_hz;
     let frame_every = (cfg.sim.physics_rate_hz / cfg.camera.rate_hz).round().max(1.0) as u64;
-    let mut prev_frame: Option<Frame> = None;
-    // Frames back to the one `free_space.baseline_frames` ago (free space's longer baseline).
+    // The last frames, newest at the back: the previous one, and back to the one
+    // `free_space.baseline_frames` ago (free space's longer baseline).
     let baseline = cfg.free_space.baseline_frames.max(1) as usize;
     let mut history: VecDeque<Frame> = VecDeque::new();
     let mut pending: VecDeque<Pending> = VecDeque::new();
@@ -255,7 +255,7 @@ pub fn run_recorded(
                 depth_frame: None,
             };
             let mut flow_out = None;
-            if let (Some(est), Some(prev)) = (estimator.as_mut(), prev_frame.as_ref()) {
+            if let (Some(est), Some(prev)) = (estimator.as_mut(), history.back()) {
                 let truth = true_flow(prev, &frame);
                 let pair = FramePair {
                     prev: gray(&intr, &prev.image),
@@ -292,7 +292,7 @@ pub fn run_recorded(
                         // Free space's flow from the frame `baseline` back, when there is one.
                         let long = history
                             .front()
-                            .filter(|_| history.len() == baseline)
+                            .filter(|_| baseline > 1 && history.len() == baseline)
                             .and_then(|far| {
                                 let truth = true_flow(far, &frame);
                                 let pair = FramePair {
@@ -307,22 +307,8 @@ pub fn run_recorded(
                                     est.estimate(&pair)
                                 };
                                 let ego = ego_between(far, &frame);
-                                let dtl = frame.t - far.t;
-                                if tracing::enabled!(tracing::Level::DEBUG) {
-                                    if let (Ok(est_f), Ok(true_f)) = (&f, crate::flow::oracle::OracleFlow::new(&cfg.flow).estimate(&pair)) {
-                                        let free = |f: &FlowField| {
-                                            crate::perception::free_space::analyse(f, &intr, &ego, &cfg.free_space)
-                                                .ok()
-                                                .and_then(|(f, _)| f)
-                                                .map(|f| (f.centre, f.area_fraction))
-                                        };
-                                        let n = f32::max(1.0, (est_f.width * est_f.height) as f32);
-                                        let epe: f32 = (0..est_f.u.len())
-                                            .map(|i| (est_f.u[i] - true_f.u[i]).hypot(est_f.v[i] - true_f.v[i]))
-                                            .sum::<f32>()
-                                            / n;
-                                        tracing::debug!(t = frame.t, span_s = dtl, epe, free_est = ?free(est_f), free_true = ?free(&true_f), "long baseline against truth");
-                                    }
+                                if let (true, Ok(f)) = (tracing::enabled!(tracing::Level::DEBUG), &f) {
+                                    debug_long_against_truth(&pair, f, &intr, &ego, cfg);
                                 }
                                 f.ok().map(|f| (f, ego))
                             });
@@ -357,13 +343,10 @@ pub fn run_recorded(
                 );
             }
             pending.push_back(percept);
-            if baseline > 1 {
-                history.push_back(frame.clone());
-                while history.len() > baseline {
-                    history.pop_front();
-                }
+            history.push_back(frame);
+            while history.len() > baseline {
+                history.pop_front();
             }
-            prev_frame = Some(frame);
         }
         // Percepts whose latency has elapsed.
         while pending.front().is_some_and(|p| p.ready_at <= t + 1e-9) {
@@ -506,7 +489,7 @@ fn debug_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, ego: 
     let thresh = free_space::threshold_px(k, ego.lateral_speed_m_s(), flow.dt_s, &cfg.free_space);
     let sigma = crate::perception::median((0..n).map(|i| flow.sigma(i)).collect());
     let free = |f: &FlowField| {
-        free_space::analyse(f, k, ego, &cfg.free_space)
+        crate::perception::free_space::analyse(f, k, ego, &cfg.free_space)
             .ok()
             .and_then(|(f, _)| f)
             .map(|f| (f.centre, f.area_fraction))
@@ -526,6 +509,26 @@ fn debug_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, ego: 
         candidate_true = ?cand(&truth, &det_true),
         "against truth"
     );
+}
+
+/// Debug log: free space from the longer-baseline flow against free space from the truth over
+/// the same span, with the flow's EPE there.
+fn debug_long_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Config) {
+    let Ok(truth) = crate::flow::oracle::OracleFlow::new(&cfg.flow).estimate(pair) else {
+        return;
+    };
+    let free = |f: &FlowField| {
+        crate::perception::free_space::analyse(f, k, ego, &cfg.free_space)
+            .ok()
+            .and_then(|(f, _)| f)
+            .map(|f| (f.centre, f.area_fraction))
+    };
+    let n = (flow.width * flow.height).max(1) as f32;
+    let epe = (0..flow.u.len())
+        .map(|i| (flow.u[i] - truth.u[i]).hypot(flow.v[i] - truth.v[i]))
+        .sum::<f32>()
+        / n;
+    tracing::debug!(t = flow.t, span_s = flow.dt_s, epe, free_est = ?free(flow), free_true = ?free(&truth), "long baseline against truth");
 }
 
 /// Debug log: every detector blob of the estimated flow with its features, and how many pixels
