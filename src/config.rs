@@ -264,6 +264,13 @@ pub struct MemoryConfig {
     /// Off for configs written before the key.
     #[serde(default)]
     pub from_summed_flow: bool,
+    /// A voxel counts once near points fell in it on this many frames ... (1: at once; for
+    /// configs written before the key too).
+    #[serde(default = "one")]
+    pub confirm_frames: u32,
+    /// ... no more than this many seconds apart, first to last.
+    #[serde(default)]
+    pub confirm_window_s: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -710,6 +717,8 @@ impl Config {
         range("memory.max_direction_error_deg", m.max_direction_error_deg, 0.0, 90.0)?;
         range("memory.stride_px", m.stride_px as f64, 1.0, 64.0)?;
         range("memory.shadow_m", m.shadow_m, 0.0, 2.0)?;
+        range("memory.confirm_frames", m.confirm_frames as f64, 1.0, 50.0)?;
+        range("memory.confirm_window_s", m.confirm_window_s, 0.0, m.keep_s.max(0.0))?;
         nonneg("navigator.memory_clearance_m", self.navigator.memory_clearance_m)?;
         pos("navigator.align_pass_timeout_s", self.navigator.align_pass_timeout_s)?;
         range("navigator.align_max_rechecks", self.navigator.align_max_rechecks as f64, 0.0, 100.0)?;
@@ -970,6 +979,8 @@ mod tests {
             "baseline_frames",
             "oracle_for",
             "from_summed_flow",
+            "confirm_frames",
+            "confirm_window_s",
         ];
         let old = base
             .lines()
@@ -980,6 +991,7 @@ mod tests {
         assert_eq!((o.detector.relative_error, o.free_space.accumulate_frames), (0.0, 1));
         assert_eq!(o.free_space.baseline_frames, 1);
         assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow);
+        assert_eq!((o.memory.confirm_frames, o.memory.confirm_window_s), (1, 0.0));
         assert_eq!(o, plain, "the shipped defaults are those values");
     }
 

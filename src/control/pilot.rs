@@ -99,7 +99,7 @@ impl Pilot {
             free: None,
             blocked_sectors: None,
             memory_cfg: cfg.memory.clone(),
-            memory: PointMemory::default(),
+            memory: PointMemory::confirming(cfg.memory.confirm_frames as usize, cfg.memory.confirm_window_s),
             history: VecDeque::new(),
         }
     }

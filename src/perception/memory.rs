@@ -5,6 +5,11 @@
 //! points its exploratory moves gave depth to ([`super::parallax`]) for a few seconds, and keeps
 //! its sideways moves and dodges clear of them; the depth baseline remembers its depth frames'
 //! points the same way. Pure: points and times in, distances out.
+//!
+//! Estimated flow makes phantom near points: an error of a few tenths of a pixel on a far
+//! surface reads as parallax. They land in a different voxel each frame, where a real surface
+//! lands in the same ones frame after frame, so a voxel can be required to be seen on several
+//! frames within a short window before it counts ([`PointMemory::confirming`]).
 
 use nalgebra::{Point3, Vector3};
 use std::collections::HashMap;
@@ -12,12 +17,44 @@ use std::collections::HashMap;
 /// Voxel edge: one remembered point per cube.
 pub const VOXEL_M: f64 = 0.1;
 
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct PointMemory {
-    voxels: HashMap<[i32; 3], (f64, Point3<f64>)>,
+    voxels: HashMap<[i32; 3], Voxel>,
+    /// A voxel counts once seen on this many frames ...
+    confirm_frames: usize,
+    /// ... within this many seconds.
+    confirm_window_s: f64,
+}
+
+/// The newest point of a voxel, when it was seen, and whether it counts yet.
+#[derive(Clone, Debug)]
+struct Voxel {
+    t: f64,
+    p: Point3<f64>,
+    /// Times of the distinct frames it was seen on, newest last, at most `confirm_frames`.
+    seen: Vec<f64>,
+    confirmed: bool,
+}
+
+impl Default for PointMemory {
+    /// Every point counts as soon as it is seen.
+    fn default() -> Self {
+        Self::confirming(1, 0.0)
+    }
 }
 
 impl PointMemory {
+    /// A memory in which a voxel counts once points fell in it on `frames` distinct frames
+    /// (times) no more than `window_s` apart, first to last; from then on until forgotten. One
+    /// frame (or 0): every point counts at once.
+    pub fn confirming(frames: usize, window_s: f64) -> Self {
+        Self {
+            voxels: HashMap::new(),
+            confirm_frames: frames.max(1),
+            confirm_window_s: window_s,
+        }
+    }
+
     fn key(p: &Point3<f64>) -> [i32; 3] {
         [
             (p.x / VOXEL_M).floor() as i32,
@@ -26,14 +63,32 @@ impl PointMemory {
         ]
     }
 
-    /// Remember `p`, seen at `t` (the newest point of a voxel replaces the older one).
+    /// Remember `p`, seen at `t` (the newest point of a voxel replaces the older one). Points
+    /// of one frame share its `t`: several in a voxel count as one sighting.
     pub fn insert(&mut self, t: f64, p: Point3<f64>) {
-        self.voxels.insert(Self::key(&p), (t, p));
+        let (n, window) = (self.confirm_frames, self.confirm_window_s);
+        let v = self.voxels.entry(Self::key(&p)).or_insert_with(|| Voxel {
+            t,
+            p,
+            seen: Vec::with_capacity(n),
+            confirmed: false,
+        });
+        (v.t, v.p) = (t, p);
+        if v.confirmed {
+            return;
+        }
+        if v.seen.last() != Some(&t) {
+            if v.seen.len() == n {
+                v.seen.remove(0);
+            }
+            v.seen.push(t);
+        }
+        v.confirmed = v.seen.len() == n && v.seen[n - 1] - v.seen[0] <= window;
     }
 
-    /// Keep only the points for which `keep(t_seen, point)` holds.
+    /// Keep only the points for which `keep(t_seen, point)` holds (unconfirmed ones too).
     pub fn retain(&mut self, mut keep: impl FnMut(f64, &Point3<f64>) -> bool) {
-        self.voxels.retain(|_, (t, p)| keep(*t, p));
+        self.voxels.retain(|_, v| keep(v.t, &v.p));
     }
 
     /// Forget what was seen before `now - keep_s` or lies farther than `range_m` from `origin`.
@@ -41,16 +96,18 @@ impl PointMemory {
         self.retain(|t, p| now - t <= keep_s && (p - origin).norm() <= range_m);
     }
 
+    /// Points that count (confirmed).
     pub fn len(&self) -> usize {
-        self.voxels.len()
+        self.points().count()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.voxels.is_empty()
+        self.points().next().is_none()
     }
 
+    /// The points that count: one per confirmed voxel.
     pub fn points(&self) -> impl Iterator<Item = &Point3<f64>> {
-        self.voxels.values().map(|(_, p)| p)
+        self.voxels.values().filter(|v| v.confirmed).map(|v| &v.p)
     }
 
     /// Distance from the segment `a`-`b` to the nearest remembered point (infinite when none).
@@ -114,6 +171,38 @@ mod tests {
         assert_eq!(m.reach(&beside, &Vector3::new(-0.4, 0.0, 0.0), 0.3), 1.0);
         assert_eq!(m.reach(&beside, &Vector3::new(0.0, 0.1, 0.0), 0.3), 0.0);
         assert!((m.clearance(&a, &beside) - 0.2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_voxel_counts_once_seen_on_enough_frames_within_the_window() {
+        let p = Point3::new(1.0, 0.5, -1.0);
+        let mut m = PointMemory::confirming(3, 0.2);
+        // Three points of one frame are one sighting.
+        for d in [0.0, 0.01, 0.02] {
+            m.insert(1.0, p + Vector3::new(d, 0.0, 0.0));
+        }
+        assert!(m.is_empty());
+        m.insert(1.05, p);
+        assert!(m.is_empty(), "two frames of three");
+        // The third sighting too late: the first two are out of the window.
+        m.insert(1.3, p);
+        assert!(m.is_empty(), "1.0 to 1.3 s is over 0.2 s");
+        m.insert(1.35, p);
+        m.insert(1.4, p);
+        assert_eq!(m.len(), 1, "1.3, 1.35 and 1.4 s");
+        assert_eq!(m.reach(&Point3::new(1.0, 0.0, -1.0), &Vector3::new(0.0, 0.4, 0.0), 0.3), 0.5);
+        // A voxel seen once beside it does not count; confirmed ones stay until forgotten.
+        m.insert(1.4, Point3::new(1.0, -0.5, -1.0));
+        assert_eq!(m.len(), 1);
+        m.forget(3.0, 2.0, &p, 10.0);
+        assert_eq!(m.len(), 1, "last seen 1.4 s, kept 2 s");
+        m.forget(3.5, 2.0, &p, 10.0);
+        assert!(m.is_empty());
+        // One frame (the default) counts every point at once.
+        let mut one = PointMemory::confirming(1, 0.0);
+        one.insert(0.0, p);
+        assert_eq!(one.len(), 1);
+        assert_eq!(PointMemory::default().confirm_frames, 1);
     }
 
     #[test]

@@ -276,6 +276,7 @@ pub fn run_recorded(
                                     debug_against_truth(&pair, &flow, &intr, &ego, cfg, kind);
                                     debug_blobs(&scene, prev, &frame, &flow, &intr, &ego, &cfg.for_flow(kind).detector);
                                 }
+                                debug_memory(&scene, pilot.memory(), frame.t);
                             }
                         }
                         if let Some(rec) = rec {
@@ -534,6 +535,15 @@ fn debug_long_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, 
 /// Debug log: every detector blob of the estimated flow with its features, and how many pixels
 /// of a moving object (in either frame) its box, grown by 3 px, holds: to tune the detector
 /// against estimation error.
+/// How many of the remembered near points lie on something (within two voxels of a surface;
+/// a shadow point lies inside it) and how many are phantoms, and how near the vehicle the
+/// phantoms are.
+fn debug_memory(scene: &Scene, memory: &crate::perception::memory::PointMemory, t: f64) {
+    let off: Vec<f64> = memory.points().map(|p| scene.distance(p).0.abs()).collect();
+    let real = off.iter().filter(|d| **d <= 2.0 * crate::perception::memory::VOXEL_M).count();
+    tracing::debug!(t, points = off.len(), real, phantom = off.len() - real, "memory against truth");
+}
+
 fn debug_blobs(
     scene: &Scene,
     prev: &Frame,
