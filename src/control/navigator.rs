@@ -539,24 +539,17 @@ mod tests {
         assert!(target_ned[1] > 0.5, "{target_ned:?}");
     }
 
-    /// The first alignment or forward move of a navigator that sees no free space, hovering at
-    /// the origin with `memory`.
-    fn first_align_or_forward(cfg: &NavigatorConfig, memory: &PointMemory) -> Phase {
-        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
-        let mut t = 0.0;
-        while t < 10.0 && !matches!(nav.phase(), Phase::Forward { .. } | Phase::Align { .. }) {
-            nav.step_near(t, &state(t, 0.0), None, memory);
-            t += 0.02;
-        }
-        nav.phase()
-    }
-
     #[test]
     fn no_free_space_in_view_close_to_a_wall_backs_off_and_looks_again_a_few_times() {
         let cfg = Config::default_config().navigator;
         // Nothing remembered ahead: forward at once, as without free space before.
-        let phase = first_align_or_forward(&cfg, &PointMemory::default());
-        assert!(matches!(phase, Phase::Forward { .. }), "{phase:?}");
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let mut t = 0.0;
+        while t < 10.0 && !matches!(nav.phase(), Phase::Forward { .. } | Phase::Align { .. }) {
+            nav.step(t, &state(t, 0.0), None);
+            t += 0.02;
+        }
+        assert!(matches!(nav.phase(), Phase::Forward { .. }), "{:?}", nav.phase());
         // A wall remembered 0.5 m ahead.
         let mut wall = PointMemory::default();
         for i in -5..=5 {
@@ -593,7 +586,15 @@ mod tests {
                 sides.insert(0.0, Point3::new(0.0, y, -0.8 - 0.1 * i as f64));
             }
         }
-        let first_align = |cfg: &NavigatorConfig| first_align_or_forward(cfg, &sides);
+        let first_align = |cfg: &NavigatorConfig| {
+            let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+            let mut t = 0.0;
+            while t < 10.0 && !matches!(nav.phase(), Phase::Forward { .. } | Phase::Align { .. }) {
+                nav.step_near(t, &state(t, 0.0), None, &sides);
+                t += 0.02;
+            }
+            nav.phase()
+        };
         // Without the key: forward blind, as before.
         assert!(matches!(first_align(&cfg), Phase::Forward { .. }), "{:?}", first_align(&cfg));
         cfg.retreat_after_cut_explore = true;
@@ -605,8 +606,13 @@ mod tests {
             "{target_ned:?}"
         );
         // An exploration that ran its course and found nothing still flies on.
-        let phase = first_align_or_forward(&cfg, &PointMemory::default());
-        assert!(matches!(phase, Phase::Forward { .. }), "{phase:?}");
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let mut t = 0.0;
+        while t < 10.0 && !matches!(nav.phase(), Phase::Forward { .. } | Phase::Align { .. }) {
+            nav.step(t, &state(t, 0.0), None);
+            t += 0.02;
+        }
+        assert!(matches!(nav.phase(), Phase::Forward { .. }), "{:?}", nav.phase());
     }
 
     #[test]
