@@ -338,12 +338,6 @@ pub struct NavigatorConfig {
     /// along the way the vehicle came and looks again, up to `max_retreats` times in a row.
     pub retreat_m: f64,
     pub max_retreats: u32,
-    /// Back off too when the exploratory move was cut short by a remembered point before half
-    /// its duration and no free space was found: it moved too little sideways to see any, and
-    /// forward blind from there runs into what stopped it. Off for configs written before the
-    /// key.
-    #[serde(default)]
-    pub retreat_after_cut_explore: bool,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -987,7 +981,6 @@ mod tests {
             "from_summed_flow",
             "confirm_frames",
             "confirm_window_s",
-            "retreat_after_cut_explore",
         ];
         let old = base
             .lines()
@@ -999,7 +992,6 @@ mod tests {
         assert_eq!(o.free_space.baseline_frames, 1);
         assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow);
         assert_eq!((o.memory.confirm_frames, o.memory.confirm_window_s), (1, 0.0));
-        assert!(!o.navigator.retreat_after_cut_explore);
         assert_eq!(o, plain, "the shipped defaults are those values");
     }
 

@@ -81,8 +81,6 @@ pub struct Navigator {
     rechecks: u32,
     /// Alignments in a row that found no free space (and backed off instead).
     retreats: u32,
-    /// The last exploratory move was cut short by a remembered point before half its duration.
-    explore_cut: bool,
     integral: f64,
     last_err: Option<(f64, f64)>,
     /// Completed iterations (explore/align/forward cycles).
@@ -107,7 +105,6 @@ impl Navigator {
             recheck: false,
             rechecks: 0,
             retreats: 0,
-            explore_cut: false,
             integral: 0.0,
             last_err: None,
             iterations: 0,
@@ -193,7 +190,6 @@ impl Navigator {
                         if blocked {
                             tracing::debug!(t = now, "explore stopped short of a remembered point");
                         }
-                        self.explore_cut = blocked && now - since < 0.5 * c.explore_duration_s;
                         self.sign = [-self.sign[0], -self.sign[1]];
                         self.phase = self.align_phase(now, state, memory);
                         continue;
@@ -324,15 +320,13 @@ impl Navigator {
             .clamp(0.2, 4.0);
         let mut d = Vector3::new(0.0, c.align_gain_x * distance * centre.x, c.align_gain_y * distance * centre.y);
         // No free space in view and a remembered point within a forward step (close in front
-        // of a wall), or (`retreat_after_cut_explore`) an exploratory move that one cut short:
-        // back off along the way the vehicle came and look again, rather than fly forward
-        // blind; after `max_retreats` in a row, forward as before.
+        // of a wall): back off along the way the vehicle came and look again, rather than fly
+        // forward blind; after `max_retreats` in a row, forward as before.
         let step = heading_to_ned(&Vector3::new(c.forward_speed_m_s * c.forward_duration_s, 0.0, 0.0), state.yaw());
-        let cut_short = c.retreat_after_cut_explore && std::mem::take(&mut self.explore_cut);
         let retreat = kept.is_none()
             && self.retreats < c.max_retreats
             && c.retreat_m > 0.0
-            && (cut_short || memory.reach(&state.position_ned_m, &step, c.memory_clearance_m) < 1.0);
+            && memory.reach(&state.position_ned_m, &step, c.memory_clearance_m) < 1.0;
         self.retreats = if retreat { self.retreats + 1 } else { 0 };
         // Keep the move inside the camera's view: a purely sideways move can run into what the
         // forward camera cannot see; some forward motion keeps its direction within
@@ -573,46 +567,6 @@ mod tests {
         for tg in &targets {
             assert!((tg[0] + cfg.retreat_m).abs() < 1e-9 && tg[1].abs() < 1e-9, "backs off: {tg:?}");
         }
-    }
-
-    #[test]
-    fn an_exploration_cut_short_that_found_nothing_backs_off_with_retreat_after_cut_explore() {
-        let mut cfg = Config::default_config().navigator;
-        // A post remembered 0.35 m to each side: every exploratory move stops at once, and
-        // nothing is remembered ahead.
-        let mut sides = PointMemory::default();
-        for y in [-0.35, 0.35] {
-            for i in 0..10 {
-                sides.insert(0.0, Point3::new(0.0, y, -0.8 - 0.1 * i as f64));
-            }
-        }
-        let first_align = |cfg: &NavigatorConfig| {
-            let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
-            let mut t = 0.0;
-            while t < 10.0 && !matches!(nav.phase(), Phase::Forward { .. } | Phase::Align { .. }) {
-                nav.step_near(t, &state(t, 0.0), None, &sides);
-                t += 0.02;
-            }
-            nav.phase()
-        };
-        // Without the key: forward blind, as before.
-        assert!(matches!(first_align(&cfg), Phase::Forward { .. }), "{:?}", first_align(&cfg));
-        cfg.retreat_after_cut_explore = true;
-        let Phase::Align { target_ned, .. } = first_align(&cfg) else {
-            panic!("backs off: {:?}", first_align(&cfg))
-        };
-        assert!(
-            (target_ned[0] + cfg.retreat_m).abs() < 1e-9 && target_ned[1].abs() < 1e-9,
-            "{target_ned:?}"
-        );
-        // An exploration that ran its course and found nothing still flies on.
-        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
-        let mut t = 0.0;
-        while t < 10.0 && !matches!(nav.phase(), Phase::Forward { .. } | Phase::Align { .. }) {
-            nav.step(t, &state(t, 0.0), None);
-            t += 0.02;
-        }
-        assert!(matches!(nav.phase(), Phase::Forward { .. }), "{:?}", nav.phase());
     }
 
     #[test]
