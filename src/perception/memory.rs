@@ -6,10 +6,11 @@
 //! its sideways moves and dodges clear of them; the depth baseline remembers its depth frames'
 //! points the same way. Pure: points and times in, distances out.
 //!
-//! Estimated flow makes phantom near points: an error of a few tenths of a pixel on a far
-//! surface reads as parallax. They land in a different voxel each frame, where a real surface
-//! lands in the same ones frame after frame, so a voxel can be required to be seen on several
-//! frames within a short window before it counts ([`PointMemory::confirming`]).
+//! Estimated flow makes phantom near points: a flow error reads as parallax. Many land in a
+//! different voxel each frame, where a real surface lands in the same ones frame after frame,
+//! so a voxel can be required to be seen on several frames within a short window before it
+//! counts ([`PointMemory::confirming`]). The flow network's errors repeat from frame to frame,
+//! and so do some of its phantoms (models/MODEL_CARD.md).
 
 use nalgebra::{Point3, Vector3};
 use std::collections::HashMap;

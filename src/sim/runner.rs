@@ -532,18 +532,17 @@ fn debug_long_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, 
     tracing::debug!(t = flow.t, span_s = flow.dt_s, epe, free_est = ?free(flow), free_true = ?free(&truth), "long baseline against truth");
 }
 
-/// Debug log: every detector blob of the estimated flow with its features, and how many pixels
-/// of a moving object (in either frame) its box, grown by 3 px, holds: to tune the detector
-/// against estimation error.
 /// How many of the remembered near points lie on something (within two voxels of a surface;
-/// a shadow point lies inside it) and how many are phantoms, and how near the vehicle the
-/// phantoms are.
+/// a shadow point lies inside it) and how many are phantoms (nowhere near one).
 fn debug_memory(scene: &Scene, memory: &crate::perception::memory::PointMemory, t: f64) {
     let off: Vec<f64> = memory.points().map(|p| scene.distance(p).0.abs()).collect();
     let real = off.iter().filter(|d| **d <= 2.0 * crate::perception::memory::VOXEL_M).count();
     tracing::debug!(t, points = off.len(), real, phantom = off.len() - real, "memory against truth");
 }
 
+/// Debug log: every detector blob of the estimated flow with its features, and how many pixels
+/// of a moving object (in either frame) its box, grown by 3 px, holds: to tune the detector
+/// against estimation error.
 fn debug_blobs(
     scene: &Scene,
     prev: &Frame,
