@@ -922,6 +922,12 @@ mod tests {
     }
 
     #[test]
+    fn the_fuzz_corpus_config_is_valid_and_makes_tiny_flights() {
+        let c = Config::from_toml_str(include_str!("../fuzz/small.toml"), "fuzz/small.toml").unwrap();
+        assert_eq!((c.sim.render_width_px, c.sim.render_height_px, c.sim.time_limit_s), (24, 16, 0.6));
+    }
+
+    #[test]
     fn link_and_fly_keys_are_validated() {
         let text = include_str!("../config/default.toml").replace("connection = \"udpin:0.0.0.0:14550\"", "connection = \"udp:1.2.3.4\"");
         let e = Config::from_toml_str(&text, "x.toml").unwrap_err().to_string();
