@@ -199,7 +199,7 @@ pub fn run_recorded(
                 Ok(e) => estimator = Some(e),
                 Err(e) => return error_result(scenario, method, e.to_string()),
             }
-            Pilot::minnav(&cfg.for_flow(flow), goal, fence, explore, 0.0)
+            Pilot::minnav(&pilot_config(cfg, flow), goal, fence, explore, 0.0)
         }
         Method::DepthBaseline => Pilot::depth_baseline(cfg, goal, fence),
     };
@@ -429,6 +429,18 @@ pub fn run_recorded(
         throw_paths: scene.throws.iter().map(|t| t.path.clone()).collect(),
         events,
     }
+}
+
+/// The config MinNav's pilot flies with `flow`: the keys for that flow source
+/// ([`Config::for_flow`]), and, where `sim.oracle_for` gives the detector the true flow, the
+/// detector as it works on the true flow (the oracle's keys and looming cue), so the ablation
+/// shows what a perfect flow would do for it.
+fn pilot_config(cfg: &Config, flow: FlowKind) -> Config {
+    let mut c = cfg.for_flow(flow);
+    if cfg.sim.oracle_for.contains(&crate::config::PerceptionPart::Detector) {
+        c.detector = cfg.for_flow(FlowKind::Oracle).detector;
+    }
+    c
 }
 
 /// The camera's mean velocity (telemetry) from frame `a` to frame `b`, in `a`'s camera frame,
@@ -664,6 +676,19 @@ mod tests {
         );
         assert!(r.frames > 20, "{r:?}");
         out
+    }
+
+    #[test]
+    fn the_detector_given_the_true_flow_works_as_on_the_true_flow() {
+        let mut cfg = Config::default_config();
+        let oracle = cfg.for_flow(FlowKind::Oracle).detector;
+        assert!(oracle.min_looming_per_s > 0.0, "the oracle's detector has the looming cue");
+        assert_eq!(pilot_config(&cfg, FlowKind::Onnx).detector.min_looming_per_s, 0.0);
+        cfg.sim.oracle_for = vec![crate::config::PerceptionPart::Detector];
+        assert_eq!(pilot_config(&cfg, FlowKind::Onnx).detector, oracle);
+        // Only the detector's keys: the rest stay the estimator's.
+        cfg.sim.oracle_for = vec![crate::config::PerceptionPart::FreeSpace];
+        assert_eq!(pilot_config(&cfg, FlowKind::Onnx).detector.min_looming_per_s, 0.0);
     }
 
     #[test]
