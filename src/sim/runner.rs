@@ -501,12 +501,7 @@ fn debug_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, ego: 
     );
     let thresh = free_space::threshold_px(k, ego.lateral_speed_m_s(), flow.dt_s, &cfg.free_space);
     let sigma = crate::perception::median((0..n).map(|i| flow.sigma(i)).collect());
-    let free = |f: &FlowField| {
-        crate::perception::free_space::analyse(f, k, ego, &cfg.free_space)
-            .ok()
-            .and_then(|(f, _)| f)
-            .map(|f| (f.centre, f.area_fraction))
-    };
+    let free = |f: &FlowField| free_centre_and_area(f, k, ego, cfg);
     let (det_est, det_true) = (cfg.for_flow(kind).detector, cfg.for_flow(FlowKind::Oracle).detector);
     let cand = |f: &FlowField, d| detector::candidate(f, k, ego, d).map(|c| (c.centre, c.area_fraction));
     tracing::debug!(
@@ -530,18 +525,21 @@ fn debug_long_against_truth(pair: &FramePair, flow: &FlowField, k: &Intrinsics, 
     let Ok(truth) = crate::flow::oracle::OracleFlow::new(&cfg.flow).estimate(pair) else {
         return;
     };
-    let free = |f: &FlowField| {
-        crate::perception::free_space::analyse(f, k, ego, &cfg.free_space)
-            .ok()
-            .and_then(|(f, _)| f)
-            .map(|f| (f.centre, f.area_fraction))
-    };
+    let free = |f: &FlowField| free_centre_and_area(f, k, ego, cfg);
     let n = (flow.width * flow.height).max(1) as f32;
     let epe = (0..flow.u.len())
         .map(|i| (flow.u[i] - truth.u[i]).hypot(flow.v[i] - truth.v[i]))
         .sum::<f32>()
         / n;
     tracing::debug!(t = flow.t, span_s = flow.dt_s, epe, free_est = ?free(flow), free_true = ?free(&truth), "long baseline against truth");
+}
+
+/// Centre and area fraction of the free region `flow` gives, for the debug logs.
+fn free_centre_and_area(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Config) -> Option<(nalgebra::Vector2<f64>, f64)> {
+    crate::perception::free_space::analyse(flow, k, ego, &cfg.free_space)
+        .ok()
+        .and_then(|(f, _)| f)
+        .map(|f| (f.centre, f.area_fraction))
 }
 
 /// How many of the remembered near points lie on something (within two voxels of a surface;
