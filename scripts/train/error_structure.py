@@ -18,18 +18,14 @@ onnxruntime only.
 import argparse
 import glob
 import os
+import sys
 
 import numpy as np
 import onnxruntime as ort
-from PIL import Image
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-def read_flo(path):
-    with open(path, "rb") as f:
-        if np.frombuffer(f.read(4), np.float32)[0] != 202021.25:
-            raise SystemExit(f"{path}: not a Middlebury .flo file")
-        w, h = np.frombuffer(f.read(8), np.int32)
-        return np.frombuffer(f.read(), np.float32).reshape(h, w, 2)
+from data import DataError, read_flo, read_frame  # noqa: E402
 
 
 def box_sum(a, r):
@@ -52,13 +48,15 @@ def main():
     tex, err, sig, mag, gain = [], [], [], [], []
     corr = {lag: [] for lag in (1, 2, 4, 8)}
     for d in dirs:
-        f1 = np.asarray(Image.open(d + "frame1.png").convert("L"), np.float32)
-        f2 = np.asarray(Image.open(d + "frame2.png").convert("L"), np.float32)
+        try:
+            f1, f2 = (read_frame(d + n)[..., 0].astype(np.float32) for n in ("frame1.png", "frame2.png"))
+            gt = read_flo(d + "flow.flo")
+        except DataError as e:
+            raise SystemExit(str(e))
         h, w = f1.shape
         pad = ((0, (-h) % 32), (0, (-w) % 32))
         x = np.concatenate([np.repeat(np.pad(f, pad, mode="edge")[None], 3, 0) for f in (f1, f2)])[None] / 255.0
         o = sess.run(None, {name: x.astype(np.float32)})[0][0][:, :h, :w]
-        gt = read_flo(d + "flow.flo")
         known = np.abs(gt).max(-1) < 1e9
         e = np.hypot(o[0] - gt[..., 0], o[1] - gt[..., 1])
         gy, gx = np.gradient(f1 / 255.0)
