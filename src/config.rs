@@ -198,6 +198,11 @@ pub struct DetectorConfig {
     /// value for configs written before the key: off).
     #[serde(default)]
     pub relative_error: f64,
+    /// ... and beyond this fraction of the flow's own length, rotation included (0, the value
+    /// for configs written before the key: off): an estimator's error grows with the whole
+    /// displacement it finds, and a turning camera's is mostly rotation.
+    #[serde(default)]
+    pub measured_relative_error: f64,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -214,6 +219,10 @@ fn one() -> u32 {
     1
 }
 
+fn two() -> f64 {
+    2.0
+}
+
 /// Detector keys set for one flow source; those left out keep `[detector]`'s value.
 #[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -224,6 +233,7 @@ pub struct DetectorOverride {
     pub consecutive_frames: Option<u32>,
     pub max_jump_norm: Option<f64>,
     pub relative_error: Option<f64>,
+    pub measured_relative_error: Option<f64>,
 }
 
 impl DetectorConfig {
@@ -236,6 +246,7 @@ impl DetectorConfig {
         c.consecutive_frames = o.consecutive_frames.unwrap_or(c.consecutive_frames);
         c.max_jump_norm = o.max_jump_norm.unwrap_or(c.max_jump_norm);
         c.relative_error = o.relative_error.unwrap_or(c.relative_error);
+        c.measured_relative_error = o.measured_relative_error.unwrap_or(c.measured_relative_error);
         c
     }
 }
@@ -251,6 +262,10 @@ pub struct MemoryConfig {
     /// A pixel tells depth when a point at `range_m` there moves at least this much over a
     /// frame interval, from the camera's translation alone.
     pub min_parallax_px: f64,
+    /// ... and at least this many times the flow's sigma there (0: off; for configs written
+    /// before the key too): the memory trusts no parallax that the flow's own error could make.
+    #[serde(default)]
+    pub min_parallax_sigmas: f64,
     /// Flow farther than this from the direction the translation predicts is not a static
     /// point (a moving object, or an error).
     pub max_direction_error_deg: f64,
@@ -271,6 +286,54 @@ pub struct MemoryConfig {
     /// ... no more than this many seconds apart, first to last.
     #[serde(default)]
     pub confirm_window_s: f64,
+    /// A remembered point the camera sees through is forgotten: where a later frame's flow
+    /// says the surface on that point's ray lies at least this much farther (0: off; for
+    /// configs written before the key too) ...
+    #[serde(default)]
+    pub clear_margin_m: f64,
+    /// ... even with this many sigmas of the flow's uncertainty taken toward the point.
+    #[serde(default = "two")]
+    pub clear_sigmas: f64,
+    /// Keys that differ with one flow source, `[memory.onnx]` and so on (see
+    /// [`Config::for_flow`]): how much parallax an estimator's error can fake differs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle: Option<MemoryOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dis: Option<MemoryOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub farneback: Option<MemoryOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub onnx: Option<MemoryOverride>,
+}
+
+/// Memory keys set for one flow source; those left out keep `[memory]`'s value.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MemoryOverride {
+    pub range_m: Option<f64>,
+    pub min_parallax_px: Option<f64>,
+    pub min_parallax_sigmas: Option<f64>,
+    pub shadow_m: Option<f64>,
+    pub confirm_frames: Option<u32>,
+    pub confirm_window_s: Option<f64>,
+    pub clear_margin_m: Option<f64>,
+    pub clear_sigmas: Option<f64>,
+}
+
+impl MemoryConfig {
+    /// This configuration with the keys `o` sets.
+    fn overridden(&self, o: &MemoryOverride) -> MemoryConfig {
+        let mut c = self.clone();
+        c.range_m = o.range_m.unwrap_or(c.range_m);
+        c.min_parallax_px = o.min_parallax_px.unwrap_or(c.min_parallax_px);
+        c.min_parallax_sigmas = o.min_parallax_sigmas.unwrap_or(c.min_parallax_sigmas);
+        c.shadow_m = o.shadow_m.unwrap_or(c.shadow_m);
+        c.confirm_frames = o.confirm_frames.unwrap_or(c.confirm_frames);
+        c.confirm_window_s = o.confirm_window_s.unwrap_or(c.confirm_window_s);
+        c.clear_margin_m = o.clear_margin_m.unwrap_or(c.clear_margin_m);
+        c.clear_sigmas = o.clear_sigmas.unwrap_or(c.clear_sigmas);
+        c
+    }
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -529,21 +592,27 @@ impl Config {
 
     /// The configuration as used with flow from `flow`: the detector's looming cue is off
     /// unless `detector.looming_flow_sources` lists it, and the keys of `[detector.<flow>]`
-    /// replace `[detector]`'s.
+    /// and `[memory.<flow>]` replace `[detector]`'s and `[memory]`'s.
     pub fn for_flow(&self, flow: crate::flow::FlowKind) -> Config {
+        use crate::flow::FlowKind;
         let mut c = self.clone();
         if !c.detector.looming_flow_sources.contains(&flow) {
             c.detector.min_looming_per_s = 0.0;
         }
-        let d = &c.detector;
-        let o = match flow {
-            crate::flow::FlowKind::Oracle => &d.oracle,
-            crate::flow::FlowKind::Dis => &d.dis,
-            crate::flow::FlowKind::Farneback => &d.farneback,
-            crate::flow::FlowKind::Onnx => &d.onnx,
+        let (d, m) = (&c.detector, &c.memory);
+        let (od, om) = match flow {
+            FlowKind::Oracle => (&d.oracle, &m.oracle),
+            FlowKind::Dis => (&d.dis, &m.dis),
+            FlowKind::Farneback => (&d.farneback, &m.farneback),
+            FlowKind::Onnx => (&d.onnx, &m.onnx),
         };
-        if let Some(o) = o {
-            c.detector = d.overridden(o);
+        let detector = od.as_ref().map(|o| d.overridden(o));
+        let memory = om.as_ref().map(|o| m.overridden(o));
+        if let Some(d) = detector {
+            c.detector = d;
+        }
+        if let Some(m) = memory {
+            c.memory = m;
         }
         c
     }
@@ -693,6 +762,7 @@ impl Config {
                 range(concat!($p, ".consecutive_frames"), d.consecutive_frames as f64, 1.0, 10.0)?;
                 pos(concat!($p, ".max_jump_norm"), d.max_jump_norm)?;
                 range(concat!($p, ".relative_error"), d.relative_error, 0.0, 10.0)?;
+                range(concat!($p, ".measured_relative_error"), d.measured_relative_error, 0.0, 10.0)?;
             }};
         }
         detector_keys!(d, "detector");
@@ -711,14 +781,36 @@ impl Config {
         range("detector.ignore_border_fraction", d.ignore_border_fraction, 0.0, 0.4)?;
         range("detector.min_looming_per_s", d.min_looming_per_s, 0.0, 20.0)?;
         let m = &self.memory;
-        pos("memory.range_m", m.range_m)?;
         nonneg("memory.keep_s", m.keep_s)?;
-        pos("memory.min_parallax_px", m.min_parallax_px)?;
         range("memory.max_direction_error_deg", m.max_direction_error_deg, 0.0, 90.0)?;
         range("memory.stride_px", m.stride_px as f64, 1.0, 64.0)?;
-        range("memory.shadow_m", m.shadow_m, 0.0, 2.0)?;
-        range("memory.confirm_frames", m.confirm_frames as f64, 1.0, 50.0)?;
-        range("memory.confirm_window_s", m.confirm_window_s, 0.0, m.keep_s.max(0.0))?;
+        // The keys a flow source may set, checked under the name they were given.
+        macro_rules! memory_keys {
+            ($m:expr, $p:literal) => {{
+                let m = $m;
+                pos(concat!($p, ".range_m"), m.range_m)?;
+                pos(concat!($p, ".min_parallax_px"), m.min_parallax_px)?;
+                range(concat!($p, ".min_parallax_sigmas"), m.min_parallax_sigmas, 0.0, 20.0)?;
+                range(concat!($p, ".shadow_m"), m.shadow_m, 0.0, 2.0)?;
+                range(concat!($p, ".confirm_frames"), m.confirm_frames as f64, 1.0, 50.0)?;
+                range(concat!($p, ".confirm_window_s"), m.confirm_window_s, 0.0, m.keep_s.max(0.0))?;
+                range(concat!($p, ".clear_margin_m"), m.clear_margin_m, 0.0, m.range_m.max(0.0))?;
+                range(concat!($p, ".clear_sigmas"), m.clear_sigmas, 0.0, 10.0)?;
+            }};
+        }
+        memory_keys!(m, "memory");
+        if let Some(o) = &m.oracle {
+            memory_keys!(m.overridden(o), "memory.oracle");
+        }
+        if let Some(o) = &m.dis {
+            memory_keys!(m.overridden(o), "memory.dis");
+        }
+        if let Some(o) = &m.farneback {
+            memory_keys!(m.overridden(o), "memory.farneback");
+        }
+        if let Some(o) = &m.onnx {
+            memory_keys!(m.overridden(o), "memory.onnx");
+        }
         nonneg("navigator.memory_clearance_m", self.navigator.memory_clearance_m)?;
         pos("navigator.align_pass_timeout_s", self.navigator.align_pass_timeout_s)?;
         range("navigator.align_max_rechecks", self.navigator.align_max_rechecks as f64, 0.0, 100.0)?;
@@ -961,6 +1053,27 @@ mod tests {
     }
 
     #[test]
+    fn memory_keys_of_one_flow_source_replace_the_common_ones_for_that_source_only() {
+        use crate::flow::FlowKind;
+        let base = include_str!("../config/default.toml");
+        let with = |table: &str| Config::from_toml_str(&format!("{base}\n{table}\n"), "x.toml");
+        let c = with("[memory.onnx]\nmin_parallax_sigmas = 2.0\nclear_margin_m = 0.3").unwrap();
+        let onnx = c.for_flow(FlowKind::Onnx).memory;
+        assert_eq!((onnx.min_parallax_sigmas, onnx.clear_margin_m), (2.0, 0.3));
+        assert_eq!(onnx.range_m, c.memory.range_m, "keys left out stay");
+        for other in [FlowKind::Oracle, FlowKind::Dis, FlowKind::Farneback] {
+            assert_eq!(c.for_flow(other).memory.clear_margin_m, c.memory.clear_margin_m);
+        }
+        // Checked like the key it replaces, under its own name, against the source's own keys.
+        let e = with("[memory.dis]\nclear_sigmas = -1.0").unwrap_err().to_string();
+        assert!(e.contains("memory.dis.clear_sigmas"), "{e}");
+        let e = with("[memory.onnx]\nrange_m = 0.5\nclear_margin_m = 1.0").unwrap_err().to_string();
+        assert!(e.contains("memory.onnx.clear_margin_m"), "{e}");
+        let e = with("[memory.onnx]\nkeep_s = 2.0").unwrap_err().to_string();
+        assert!(e.contains("keep_s"), "{e}");
+    }
+
+    #[test]
     fn detector_keys_of_one_flow_source_replace_the_common_ones_for_that_source_only() {
         use crate::flow::FlowKind;
         let base = include_str!("../config/default.toml");
@@ -981,12 +1094,16 @@ mod tests {
         // Configs written before these keys read as before.
         let newer = [
             "relative_error",
+            "measured_relative_error",
             "accumulate_frames",
             "baseline_frames",
             "oracle_for",
             "from_summed_flow",
             "confirm_frames",
             "confirm_window_s",
+            "min_parallax_sigmas",
+            "clear_margin_m",
+            "clear_sigmas",
         ];
         let old = base
             .lines()
@@ -995,9 +1112,12 @@ mod tests {
             .join("\n");
         let o = Config::from_toml_str(&old, "old.toml").unwrap();
         assert_eq!((o.detector.relative_error, o.free_space.accumulate_frames), (0.0, 1));
+        assert_eq!(o.detector.measured_relative_error, 0.0);
         assert_eq!(o.free_space.baseline_frames, 1);
         assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow);
         assert_eq!((o.memory.confirm_frames, o.memory.confirm_window_s), (1, 0.0));
+        assert_eq!((o.memory.clear_margin_m, o.memory.clear_sigmas), (0.0, 2.0));
+        assert_eq!(o.memory.min_parallax_sigmas, 0.0);
         assert_eq!(o, plain, "the shipped defaults are those values");
     }
 

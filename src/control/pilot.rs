@@ -137,11 +137,18 @@ impl Pilot {
     }
 
     /// Add a percept's near points to the memory, placed with the pose they were seen from, and
-    /// forget what is old or far.
+    /// forget what is old or far, or what the percept's flow sees beyond.
     fn remember_points(&mut self, now: f64, near: &NearPoints, state: &VehicleState) {
         let c = &self.memory_cfg;
-        if let Some(seen) = self.state_at(near.t).filter(|_| !near.points_cam.is_empty()) {
+        let seen = self.state_at(near.t).filter(|_| !near.points_cam.is_empty() || near.view.is_some());
+        if let Some(seen) = seen {
             let pose = seen.pose();
+            // Forget what the camera now sees through (a phantom point of a flow error, most
+            // often), before this frame's points go in.
+            if let Some(view) = &near.view {
+                self.memory
+                    .retain(|_, p| !view.sees_beyond(&pose.world_to_camera(p), c.clear_margin_m));
+            }
             // What lies behind a seen point is never seen: it is taken as occupied for
             // `shadow_m` along the point's ray, in steps of a voxel.
             let steps = (c.shadow_m / VOXEL_M).round() as usize;
@@ -429,6 +436,7 @@ mod tests {
         let near = NearPoints {
             t: 1.0,
             points_cam: vec![[0.0, 0.0, 1.0], [0.5, 0.0, 1.0], [0.0, 1.15, 1.0]],
+            ..Default::default()
         };
         let percept = Percept {
             t: 1.05,
@@ -457,6 +465,56 @@ mod tests {
         let later = cfg.keep_s + 3.0;
         p.on_percept(later, &Percept::default(), &at(later));
         assert!(p.memory().is_empty());
+    }
+
+    #[test]
+    fn remembered_points_the_flow_sees_beyond_are_forgotten_and_those_out_of_view_kept() {
+        use crate::perception::parallax::DepthView;
+        for margin in [0.0, 0.3] {
+            let mut cfg = Config::default_config();
+            cfg.memory.clear_margin_m = margin;
+            let mut p = pilot_with(&cfg);
+            let at = |t: f64| VehicleState {
+                position_ned_m: Point3::new(0.0, 0.0, -1.2),
+                ..state(t)
+            };
+            for i in 0..=20 {
+                p.step(0.1 * i as f64, &at(0.1 * i as f64));
+            }
+            // One point 1 m ahead, one 1 m to the right (out of the 80 degree view).
+            let seen = NearPoints {
+                t: 1.0,
+                points_cam: vec![[0.0, 0.0, 1.0], [1.0, 0.0, 0.05]],
+                ..Default::default()
+            };
+            let percept = |t: f64, near| Percept {
+                t,
+                near,
+                ..Default::default()
+            };
+            p.on_percept(1.05, &percept(1.05, seen), &at(1.05));
+            let ahead = |p: &Pilot| p.memory().points().filter(|q| q.x > 0.5).count();
+            let right = |p: &Pilot| p.memory().points().filter(|q| q.y > 0.5 && q.x < 0.5).count();
+            assert!(ahead(&p) > 0 && right(&p) > 0);
+            // A later frame's flow says everything in view is at least 10 m away.
+            let k = crate::geometry::Intrinsics::from_hfov(16, 12, 80.0);
+            let view = DepthView {
+                intrinsics: k,
+                stride_px: 2,
+                cols: 8,
+                rows: 6,
+                translation_m: Vector3::zeros(),
+                max_inverse_depth: vec![0.1; 48],
+            };
+            let far = NearPoints {
+                t: 1.5,
+                points_cam: vec![],
+                view: (margin > 0.0).then_some(view),
+            };
+            p.on_percept(1.55, &percept(1.55, far), &at(1.55));
+            assert_eq!(ahead(&p) == 0, margin > 0.0, "margin {margin}: {} ahead", ahead(&p));
+            assert!(right(&p) > 0, "margin {margin}: out of view, kept");
+        }
     }
 
     #[test]

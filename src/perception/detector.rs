@@ -205,6 +205,7 @@ pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorCo
         .collect();
     let thresh2 = thresh_px * thresh_px;
     let rel2 = cfg.relative_error * cfg.relative_error;
+    let measured_rel2 = cfg.measured_relative_error * cfg.measured_relative_error;
     let loom = looming(flow, k, ego, &d, cfg);
     if tracing::enabled!(tracing::Level::TRACE) {
         tracing::trace!(t = flow.t, pixels = loom.iter().filter(|b| **b).count(), "looming");
@@ -223,7 +224,9 @@ pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorCo
             let uncertain = flow.sigma(i) > cfg.min_sigma_px as f32;
             let joins = near_loom.as_ref().is_some_and(|n| n[i]);
             let d2 = d[i][0] * d[i][0] + d[i][1] * d[i][1];
-            inside && (loom[i] || (uncertain && (joins || a * a + b * b > thresh2.max(rel2 * d2))))
+            let m2 = (flow.u[i] * flow.u[i] + flow.v[i] * flow.v[i]) as f64;
+            let allowed2 = thresh2.max(rel2 * d2).max(measured_rel2 * m2);
+            inside && (loom[i] || (uncertain && (joins || a * a + b * b > allowed2)))
         })
         .collect();
     // Connected components (8-neighbour flood fill) on the hot mask.
@@ -402,6 +405,18 @@ mod tests {
         }
     }
 
+    /// Add `(du, dv)` to the flow in a box and make it uncertain.
+    fn paint_add(f: &mut FlowField, rs: std::ops::Range<usize>, cs: std::ops::Range<usize>, (du, dv): (f32, f32)) {
+        for r in rs {
+            for c in cs.clone() {
+                let i = r * f.width + c;
+                f.u[i] += du;
+                f.v[i] += dv;
+                f.sigma_u[i] = 3.0;
+            }
+        }
+    }
+
     #[test]
     fn fires_on_two_consecutive_frames_not_on_one() {
         let cfg = Config::default_config();
@@ -441,6 +456,45 @@ mod tests {
         // A thrown ball's flow runs across the epipolar direction: the allowance keeps it.
         let ball = flow_with_blob(0.0, Some((100, 60)));
         assert!(candidate(&ball, &k, &EGO, &d).is_some());
+    }
+
+    #[test]
+    fn flow_off_by_a_share_of_the_measured_flow_is_estimation_error_with_measured_relative_error() {
+        // A turning camera: 20 px of flow, nearly all rotation, off by 4 px across the static
+        // direction once the rotation is taken out. Against the derotated flow's length 4 px is
+        // motion; against the 20 px the estimator had to find, it is within 30 %.
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let dt = 1.0 / 15.0;
+        let ego = EgoMotion {
+            velocity_cam_m_s: EGO.velocity_cam_m_s,
+            omega_cam_rad_s: Vector3::new(0.0, -20.0 / (k.fx * dt), 0.0),
+        };
+        let mut f = flow_with_blob(0.0, None);
+        let rot = |c: f64, r: f64| {
+            let [du, dv] = ego.derotate(&k, c + 0.5, r + 0.5, 0.0, 0.0, dt);
+            (-du, -dv)
+        };
+        for r in 0..f.height {
+            for c in 0..f.width {
+                let i = r * f.width + c;
+                let (ru, rv) = rot(c as f64, r as f64);
+                f.u[i] += ru as f32;
+                f.v[i] += rv as f32;
+            }
+        }
+        paint_add(&mut f, 55..65, 95..105, (0.0, 4.0));
+        // The looming cue is off for estimated flow (and the rotation's flow varies across the
+        // image).
+        let mut d = cfg.for_flow(crate::flow::FlowKind::Onnx).detector;
+        d.relative_error = 0.3;
+        assert!(candidate(&f, &k, &ego, &d).is_some(), "against the derotated length it is motion");
+        d.measured_relative_error = 0.3;
+        assert!(candidate(&f, &k, &ego, &d).is_none(), "4 px of 20 px measured is within 30 %");
+        // Without the rotation the same 4 px stay motion: the measured flow is short.
+        let mut still = flow_with_blob(0.0, None);
+        paint_add(&mut still, 55..65, 95..105, (0.0, 4.0));
+        assert!(candidate(&still, &k, &EGO, &d).is_some());
     }
 
     #[test]

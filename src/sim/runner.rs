@@ -2,7 +2,7 @@
 //! dodge, supervisor) stepped by the simulator's clock, with modelled perception latency, so a
 //! score does not depend on this machine's speed. Deterministic for a scenario and config.
 
-use super::render::{true_flow, Frame, Renderer};
+use super::render::{true_flow, Frame, Renderer, TrueFlow};
 use super::scenario::{Motif, Scenario};
 use super::scene::{Category, Scene};
 use super::vehicle::Vehicle;
@@ -276,7 +276,8 @@ pub fn run_recorded(
                                     debug_against_truth(&pair, &flow, &intr, &ego, cfg, kind);
                                     debug_blobs(&scene, prev, &frame, &flow, &intr, &ego, &cfg.for_flow(kind).detector);
                                 }
-                                debug_memory(&scene, pilot.memory(), frame.t);
+                                debug_memory(&scene, pilot.memory(), frame.t, &vehicle.position);
+                                debug_near_points(&scene, prev, &truth, &flow, &intr, &ego, cfg);
                             }
                         }
                         if let Some(rec) = rec {
@@ -432,13 +433,17 @@ pub fn run_recorded(
 }
 
 /// The config MinNav's pilot flies with `flow`: the keys for that flow source
-/// ([`Config::for_flow`]), and, where `sim.oracle_for` gives the detector the true flow, the
-/// detector as it works on the true flow (the oracle's keys and looming cue), so the ablation
-/// shows what a perfect flow would do for it.
+/// ([`Config::for_flow`]), and, where `sim.oracle_for` gives the detector or the memory the
+/// true flow, that part as it works on the true flow (the oracle's keys, and the detector's
+/// looming cue), so the ablation shows what a perfect flow would do for it.
 fn pilot_config(cfg: &Config, flow: FlowKind) -> Config {
     let mut c = cfg.for_flow(flow);
+    let oracle = cfg.for_flow(FlowKind::Oracle);
     if cfg.sim.oracle_for.contains(&crate::config::PerceptionPart::Detector) {
-        c.detector = cfg.for_flow(FlowKind::Oracle).detector;
+        c.detector = oracle.detector;
+    }
+    if cfg.sim.oracle_for.contains(&crate::config::PerceptionPart::Memory) {
+        c.memory = oracle.memory;
     }
     c
 }
@@ -544,10 +549,66 @@ fn free_centre_and_area(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: 
 
 /// How many of the remembered near points lie on something (within two voxels of a surface;
 /// a shadow point lies inside it) and how many are phantoms (nowhere near one).
-fn debug_memory(scene: &Scene, memory: &crate::perception::memory::PointMemory, t: f64) {
-    let off: Vec<f64> = memory.points().map(|p| scene.distance(p).0.abs()).collect();
-    let real = off.iter().filter(|d| **d <= 2.0 * crate::perception::memory::VOXEL_M).count();
-    tracing::debug!(t, points = off.len(), real, phantom = off.len() - real, "memory against truth");
+fn debug_memory(scene: &Scene, memory: &crate::perception::memory::PointMemory, t: f64, at: &Point3<f64>) {
+    let off: Vec<(f64, f64)> = memory.points().map(|p| (scene.distance(p).0.abs(), (p - at).norm())).collect();
+    let is_real = |d: f64| d <= 2.0 * crate::perception::memory::VOXEL_M;
+    let real = off.iter().filter(|d| is_real(d.0)).count();
+    // Within 0.6 m of the vehicle: what its next moves are checked against.
+    let near: Vec<_> = off.iter().filter(|d| d.1 <= 0.6).collect();
+    let near_real = near.iter().filter(|d| is_real(d.0)).count();
+    tracing::debug!(
+        t,
+        points = off.len(),
+        real,
+        phantom = off.len() - real,
+        near = near.len(),
+        near_real,
+        "memory against truth"
+    );
+}
+
+/// Debug log: this frame's near points (the memory's input) against the rendered depth at
+/// their pixels. Real: true depth within 0.3 m of the estimate; of the phantoms, those read
+/// nearer than 0.7 m (`close`), in the lower third of the image (the floor, mostly), with the
+/// median true depth and flow error there.
+fn debug_near_points(scene: &Scene, prev: &Frame, truth: &TrueFlow, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Config) {
+    let near = crate::perception::parallax::near_points(flow, k, ego, &cfg.memory, cfg.free_space.max_sigma_px, &[]);
+    let (mut real, mut dynamic) = (0usize, 0usize);
+    // Phantoms: estimated depth, true depth, row (0-1), flow error (px).
+    let mut phantoms: Vec<[f64; 4]> = Vec::new();
+    for p in &near.points_cam {
+        let pc = nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let Some(px) = k.project(&pc) else { continue };
+        let (c, r) = (
+            (px.x.max(0.0) as usize).min(k.width - 1),
+            (px.y.max(0.0) as usize).min(k.height - 1),
+        );
+        let i = r * k.width + c;
+        let o = prev.object[i];
+        if o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic {
+            dynamic += 1;
+        } else if (prev.depth[i] as f64 - pc.z).abs() <= 0.3 {
+            real += 1;
+        } else {
+            let err = (flow.u[i] - truth.u[i]).hypot(flow.v[i] - truth.v[i]) as f64;
+            phantoms.push([pc.z, (prev.depth[i] as f64).min(99.0), r as f64 / k.height as f64, err]);
+        }
+    }
+    let close: Vec<&[f64; 4]> = phantoms.iter().filter(|x| x[0] < 0.7).collect();
+    let med = |j: usize| crate::perception::median(close.iter().map(|x| x[j] as f32).collect());
+    tracing::debug!(
+        t = flow.t,
+        points = near.points_cam.len(),
+        real,
+        dynamic,
+        phantom = phantoms.len(),
+        close = near.points_cam.iter().filter(|p| p[2] < 0.7).count(),
+        close_phantom = close.len(),
+        close_phantom_lower_third = close.iter().filter(|x| x[2] > 2.0 / 3.0).count(),
+        close_phantom_true_depth = med(1),
+        close_phantom_error_px = med(3),
+        "near points against truth"
+    );
 }
 
 /// Debug log: every detector blob of the estimated flow with its features, and how many pixels
@@ -687,6 +748,15 @@ mod tests {
         // Only the detector's keys: the rest stay the estimator's.
         cfg.sim.oracle_for = vec![crate::config::PerceptionPart::FreeSpace];
         assert_eq!(pilot_config(&cfg, FlowKind::Onnx).detector.min_looming_per_s, 0.0);
+        // The memory given the true flow takes the oracle's memory keys likewise.
+        cfg.memory.onnx = Some(crate::config::MemoryOverride {
+            clear_margin_m: Some(0.3),
+            ..Default::default()
+        });
+        assert_eq!(pilot_config(&cfg, FlowKind::Onnx).memory.clear_margin_m, 0.3);
+        cfg.sim.oracle_for = vec![crate::config::PerceptionPart::Memory];
+        assert_eq!(pilot_config(&cfg, FlowKind::Onnx).memory, cfg.for_flow(FlowKind::Oracle).memory);
+        assert_eq!(pilot_config(&cfg, FlowKind::Onnx).memory.clear_margin_m, 0.0);
     }
 
     #[test]
