@@ -223,31 +223,38 @@ fn two() -> f64 {
     2.0
 }
 
-/// Detector keys set for one flow source; those left out keep `[detector]`'s value.
-#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct DetectorOverride {
-    pub min_flow_rad_s: Option<f64>,
-    pub min_sigma_px: Option<f64>,
-    pub min_area_fraction: Option<f64>,
-    pub consecutive_frames: Option<u32>,
-    pub max_jump_norm: Option<f64>,
-    pub relative_error: Option<f64>,
-    pub measured_relative_error: Option<f64>,
+/// Declares `$name`, the keys of `$cfg` one flow source may set (`[detector.onnx]` and so
+/// on; those left out keep the common value), and `$cfg::overridden`, which applies them.
+macro_rules! flow_source_keys {
+    ($(#[$doc:meta])* $name:ident for $cfg:ident { $($key:ident: $ty:ty),* $(,)? }) => {
+        $(#[$doc])*
+        #[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            $(pub $key: Option<$ty>,)*
+        }
+
+        impl $cfg {
+            /// This configuration with the keys `o` sets.
+            fn overridden(&self, o: &$name) -> $cfg {
+                let mut c = self.clone();
+                $(c.$key = o.$key.unwrap_or(c.$key);)*
+                c
+            }
+        }
+    };
 }
 
-impl DetectorConfig {
-    /// This configuration with the keys `o` sets.
-    fn overridden(&self, o: &DetectorOverride) -> DetectorConfig {
-        let mut c = self.clone();
-        c.min_flow_rad_s = o.min_flow_rad_s.unwrap_or(c.min_flow_rad_s);
-        c.min_sigma_px = o.min_sigma_px.unwrap_or(c.min_sigma_px);
-        c.min_area_fraction = o.min_area_fraction.unwrap_or(c.min_area_fraction);
-        c.consecutive_frames = o.consecutive_frames.unwrap_or(c.consecutive_frames);
-        c.max_jump_norm = o.max_jump_norm.unwrap_or(c.max_jump_norm);
-        c.relative_error = o.relative_error.unwrap_or(c.relative_error);
-        c.measured_relative_error = o.measured_relative_error.unwrap_or(c.measured_relative_error);
-        c
+flow_source_keys! {
+    /// Detector keys set for one flow source; those left out keep `[detector]`'s value.
+    DetectorOverride for DetectorConfig {
+        min_flow_rad_s: f64,
+        min_sigma_px: f64,
+        min_area_fraction: f64,
+        consecutive_frames: u32,
+        max_jump_norm: f64,
+        relative_error: f64,
+        measured_relative_error: f64,
     }
 }
 
@@ -306,33 +313,17 @@ pub struct MemoryConfig {
     pub onnx: Option<MemoryOverride>,
 }
 
-/// Memory keys set for one flow source; those left out keep `[memory]`'s value.
-#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MemoryOverride {
-    pub range_m: Option<f64>,
-    pub min_parallax_px: Option<f64>,
-    pub min_parallax_sigmas: Option<f64>,
-    pub shadow_m: Option<f64>,
-    pub confirm_frames: Option<u32>,
-    pub confirm_window_s: Option<f64>,
-    pub clear_margin_m: Option<f64>,
-    pub clear_sigmas: Option<f64>,
-}
-
-impl MemoryConfig {
-    /// This configuration with the keys `o` sets.
-    fn overridden(&self, o: &MemoryOverride) -> MemoryConfig {
-        let mut c = self.clone();
-        c.range_m = o.range_m.unwrap_or(c.range_m);
-        c.min_parallax_px = o.min_parallax_px.unwrap_or(c.min_parallax_px);
-        c.min_parallax_sigmas = o.min_parallax_sigmas.unwrap_or(c.min_parallax_sigmas);
-        c.shadow_m = o.shadow_m.unwrap_or(c.shadow_m);
-        c.confirm_frames = o.confirm_frames.unwrap_or(c.confirm_frames);
-        c.confirm_window_s = o.confirm_window_s.unwrap_or(c.confirm_window_s);
-        c.clear_margin_m = o.clear_margin_m.unwrap_or(c.clear_margin_m);
-        c.clear_sigmas = o.clear_sigmas.unwrap_or(c.clear_sigmas);
-        c
+flow_source_keys! {
+    /// Memory keys set for one flow source; those left out keep `[memory]`'s value.
+    MemoryOverride for MemoryConfig {
+        range_m: f64,
+        min_parallax_px: f64,
+        min_parallax_sigmas: f64,
+        shadow_m: f64,
+        confirm_frames: u32,
+        confirm_window_s: f64,
+        clear_margin_m: f64,
+        clear_sigmas: f64,
     }
 }
 
