@@ -22,7 +22,8 @@ ANSI = re.compile(r"\x1b\[[0-9;]*m")
 def rows(lines):
     for line in lines:
         line = ANSI.sub("", line)
-        if "against truth" not in line:
+        # The line `against truth` itself, not `memory against truth` and the like.
+        if ": against truth " not in line:
             continue
         vals = {}
         for k in KEYS:
