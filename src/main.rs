@@ -160,6 +160,11 @@ enum Cmd {
         /// keeps every other pair as it is
         #[arg(long, default_value_t = 0.0)]
         creep_fraction: f64,
+        /// Share of 3-D pairs whose moving objects (at least one) are thrown at the camera, as
+        /// the closed loop's throws come: their image grows where it is. 0 keeps every other
+        /// pair as it is
+        #[arg(long, default_value_t = 0.0)]
+        approach_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
         val_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
@@ -633,6 +638,7 @@ fn main() -> Result<()> {
             kind,
             sim_fraction,
             creep_fraction,
+            approach_fraction,
             val_fraction,
             test_fraction,
             hfov_deg,
@@ -651,6 +657,7 @@ fn main() -> Result<()> {
                 hfov_deg: hfov_deg.unwrap_or(cfg.camera.hfov_deg),
                 augment: !no_augment,
                 creep_fraction,
+                approach_fraction,
             };
             opts.validate()?;
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));

@@ -93,6 +93,10 @@ pub struct GenOptions {
     /// others keep the pairs they have at 0.
     #[serde(default)]
     pub creep_fraction: f64,
+    /// Share of 3-D pairs whose moving objects (at least one) are thrown at the camera; the
+    /// others keep the pairs they have at 0.
+    #[serde(default)]
+    pub approach_fraction: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -172,6 +176,9 @@ impl GenOptions {
         if !(0.0..=1.0).contains(&self.creep_fraction) {
             return bad(format!("--creep-fraction {}", self.creep_fraction), "must lie in [0, 1]");
         }
+        if !(0.0..=1.0).contains(&self.approach_fraction) {
+            return bad(format!("--approach-fraction {}", self.approach_fraction), "must lie in [0, 1]");
+        }
         let (v, t) = (self.val_fraction, self.test_fraction);
         if !(v >= 0.0 && t >= 0.0 && v + t < 1.0) {
             return bad(
@@ -227,7 +234,8 @@ impl GenOptions {
                 let ss = if rng.unit() < 0.3 { 2 } else { 1 };
                 // Its own stream: pairs that are not creep are those of creep_fraction 0.
                 let creep = self.creep_fraction > 0.0 && self.stream(index, 5).unit() < self.creep_fraction;
-                let (s, m) = scene3d::sample(&mut rng, self.width, self.height, self.hfov_deg, ss, creep);
+                let approach = self.approach_fraction > 0.0 && self.stream(index, 6).unit() < self.approach_fraction;
+                let (s, m) = scene3d::sample(&mut rng, self.width, self.height, self.hfov_deg, ss, creep, approach);
                 motion = Some(format!("{m:?}").to_lowercase());
                 s
             }
@@ -378,6 +386,7 @@ mod tests {
             hfov_deg: 80.0,
             augment: true,
             creep_fraction: 0.0,
+            approach_fraction: 0.0,
         }
     }
 
@@ -407,7 +416,7 @@ mod tests {
                 let mut rng = Rng::new(100 + seed);
                 let s = match g {
                     Generator::Chairs => chairs::sample(&mut rng, 128, 96, 2),
-                    Generator::Sim => scene3d::sample(&mut rng, 128, 96, 80.0, 2, false).0,
+                    Generator::Sim => scene3d::sample(&mut rng, 128, 96, 80.0, 2, false, false).0,
                 };
                 let w = warp(&s.frame2, &s, 1.0);
                 let wn = warp(&s.frame2, &s, -1.0);

@@ -53,14 +53,21 @@ fn gauss(rng: &mut Rng) -> f64 {
     (0..6).map(|_| rng.unit()).sum::<f64>() - 3.0
 }
 
-/// A moving ball or box somewhere in the first camera's view, and its displacement.
-fn moving_object(rng: &mut Rng, pose: &Pose, k: &Intrinsics, dt: f64) -> (Object, Vector3<f64>) {
+/// A moving ball or box somewhere in the first camera's view, and its displacement;
+/// `approach`: thrown at the camera (within about 8 degrees of the line of sight), as the
+/// closed loop's throws come, whose image grows where it is.
+fn moving_object(rng: &mut Rng, pose: &Pose, k: &Intrinsics, dt: f64, approach: bool) -> (Object, Vector3<f64>) {
     let (c, r) = (rng.range(0.1, 0.9) * k.width as f64, rng.range(0.1, 0.9) * k.height as f64);
     let n = k.normalise(c, r);
     let z = rng.range(0.7, 5.0);
     let p = pose.position_ned_m + pose.camera_vec_to_world(&Vector3::new(n.x * z, n.y * z, z));
     let size = rng.range(0.08, 0.3);
-    let dir = Vector3::new(gauss(rng), gauss(rng), gauss(rng) * 0.5).normalize();
+    let random = Vector3::new(gauss(rng), gauss(rng), gauss(rng) * 0.5).normalize();
+    let dir = if approach {
+        ((pose.position_ned_m - p).normalize() + random * 0.15).normalize()
+    } else {
+        random
+    };
     let speed = rng.range(1.0, 9.0);
     let g = Vector3::new(0.0, 0.0, GRAVITY_M_S2);
     // At most MAX_OBJECT_STEP_M between the frames: faster objects over skipped frames would
@@ -101,8 +108,8 @@ fn shifted(o: &Object, d: Vector3<f64>) -> Object {
 }
 
 /// A random pose, motion and set of moving objects; `creep`: a [`Move::Creep`] motion, else one
-/// of the other classes.
-pub fn setup(rng: &mut Rng, k: &Intrinsics, creep: bool) -> Setup {
+/// of the other classes; `approach`: at least one moving object, all thrown at the camera.
+pub fn setup(rng: &mut Rng, k: &Intrinsics, creep: bool, approach: bool) -> Setup {
     let scenario = Scenario::generate(rng.next_u64());
     let mut scene = Scene::from_scenario(&scenario);
     // The scenario's thrown objects stay parked; ours move.
@@ -211,10 +218,10 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics, creep: bool) -> Setup {
     }
     let pose_a = Pose::new(pos, att_a);
     let pose_b = Pose::new(pos_b, att_b);
-    let n_moving = [0usize, 0, 0, 0, 1, 1, 1, 2, 2, 3][rng.index(10)];
+    let n_moving = [0usize, 0, 0, 0, 1, 1, 1, 2, 2, 3][rng.index(10)].max(usize::from(approach));
     let mut moving = Vec::new();
     for _ in 0..n_moving {
-        let (o, d) = moving_object(rng, &pose_a, k, dt);
+        let (o, d) = moving_object(rng, &pose_a, k, dt, approach);
         // Keep clear of the camera in both frames.
         let o_b = shifted(&o, d);
         if o.shape.distance(&pos) > 0.3 && o_b.shape.distance(&pos_b) > 0.3 {
@@ -258,9 +265,17 @@ fn geometry(scene: &Scene, pose: &Pose, k: &Intrinsics, t: f64) -> Frame {
 
 /// A clean pair at `width` x `height` with the given horizontal field of view. Images are
 /// point-sampled like the simulator's camera (`supersample` 1) or anti-aliased.
-pub fn sample(rng: &mut Rng, width: usize, height: usize, hfov_deg: f64, supersample: usize, creep: bool) -> (Sample, Move) {
+pub fn sample(
+    rng: &mut Rng,
+    width: usize,
+    height: usize,
+    hfov_deg: f64,
+    supersample: usize,
+    creep: bool,
+    approach: bool,
+) -> (Sample, Move) {
     let k = Intrinsics::from_hfov(width, height, hfov_deg);
-    let s = setup(rng, &k, creep);
+    let s = setup(rng, &k, creep, approach);
     let ga = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
     let gb = geometry(&s.scene_b, &s.pose_b, &k, s.dt_s);
     let tf = true_flow(&ga, &gb);
@@ -317,7 +332,7 @@ mod tests {
         let mut moves = std::collections::BTreeSet::new();
         for seed in 0..16 {
             let mut rng = Rng::new(seed);
-            let s = setup(&mut rng, &k, seed % 4 == 3);
+            let s = setup(&mut rng, &k, seed % 4 == 3, false);
             moves.insert(format!("{:?}", s.movement));
             let ga = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
             let gb = geometry(&s.scene_b, &s.pose_b, &k, s.dt_s);
@@ -356,13 +371,46 @@ mod tests {
         assert!(moves.len() >= 4, "varied motions: {moves:?}");
     }
 
+    /// For each object that moves between the frames of `s`: the share of its displacement
+    /// that closes its distance to the first camera (1: straight at it).
+    fn closing_shares(s: &Setup) -> Vec<f64> {
+        let cam = s.pose_a.position_ned_m;
+        s.scene_a
+            .objects
+            .iter()
+            .zip(&s.scene_b.objects)
+            .filter_map(|(a, b)| {
+                let d = b.origin - a.origin;
+                (d.norm() > 1e-9).then(|| ((a.origin - cam).norm() - (b.origin - cam).norm()) / d.norm())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn approach_pairs_throw_every_moving_object_at_the_camera() {
+        let k = Intrinsics::from_hfov(64, 48, 80.0);
+        let (mut with_moving, mut random_shares) = (0, Vec::new());
+        for seed in 0..16 {
+            let s = setup(&mut Rng::new(seed), &k, false, true);
+            let shares = closing_shares(&s);
+            with_moving += usize::from(!shares.is_empty());
+            assert!(shares.iter().all(|c| *c > 0.85), "seed {seed}: {shares:?}");
+            random_shares.extend(closing_shares(&setup(&mut Rng::new(seed), &k, false, false)));
+        }
+        // Objects that would come within 0.3 m of the camera are left out, so not every pair
+        // keeps one.
+        assert!(with_moving >= 12, "{with_moving} of 16 pairs with a moving object");
+        // Without it the directions are random: some objects move away.
+        assert!(random_shares.iter().any(|c| *c < 0.0), "{random_shares:?}");
+    }
+
     #[test]
     fn supersampled_images_keep_pixel_centres() {
         // A 2x2 block average of a fronto-parallel plane's render must equal the low
         // resolution render where the texture is smooth: mean difference small.
         let k = Intrinsics::from_hfov(48, 36, 80.0);
         let mut rng = Rng::new(5);
-        let s = setup(&mut rng, &k, false);
+        let s = setup(&mut rng, &k, false, false);
         let a = render_image(&s.scene_a, &s.pose_a, &k, 80.0, 1);
         let b = render_image(&s.scene_a, &s.pose_a, &k, 80.0, 2);
         let mad = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;

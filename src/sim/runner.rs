@@ -219,6 +219,7 @@ pub fn run_recorded(
     // `free_space.baseline_frames` ago (free space's longer baseline).
     let baseline = cfg.free_space.baseline_frames.max(1) as usize;
     let mut history: VecDeque<Frame> = VecDeque::new();
+    let mut regions_before = None;
     let mut pending: VecDeque<Pending> = VecDeque::new();
     let mut path = 0.0;
     let mut min_clear = f64::INFINITY;
@@ -275,6 +276,15 @@ pub fn run_recorded(
                                 if kind != FlowKind::Oracle {
                                     debug_against_truth(&pair, &flow, &intr, &ego, cfg, kind);
                                     debug_blobs(&scene, prev, &frame, &flow, &intr, &ego, &cfg.for_flow(kind).detector);
+                                    debug_growth(
+                                        &scene,
+                                        &frame,
+                                        &flow,
+                                        &intr,
+                                        &ego,
+                                        &cfg.for_flow(kind).detector,
+                                        &mut regions_before,
+                                    );
                                 }
                                 debug_memory(&scene, pilot.memory(), frame.t, &vehicle.position);
                                 debug_near_points(&scene, prev, &truth, &flow, &intr, &ego, cfg);
@@ -655,6 +665,48 @@ fn debug_blobs(
     }
 }
 
+/// Debug log: every uncertain region that grew in place over the interval
+/// (`detector::growths`) at least 1.2 times, with its share of moving-object pixels, to tune
+/// the growth cue.
+fn debug_growth(
+    scene: &Scene,
+    frame: &Frame,
+    flow: &FlowField,
+    k: &Intrinsics,
+    ego: &EgoMotion,
+    cfg: &crate::config::DetectorConfig,
+    before: &mut Option<crate::perception::detector::Regions>,
+) {
+    use crate::perception::detector::{growths, uncertain_regions};
+    let now = uncertain_regions(flow, k, ego, cfg);
+    if let Some(b) = before.as_ref() {
+        let mut dyn_px = vec![0usize; now.regions.len()];
+        for (i, &o) in frame.object.iter().enumerate() {
+            if o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic {
+                if let Some(r) = now.region_of(i) {
+                    dyn_px[r] += 1;
+                }
+            }
+        }
+        for ((r, g), d) in now.regions.iter().zip(growths(b, &now)).zip(dyn_px) {
+            let Some(g) = g.filter(|g| *g >= 1.2) else { continue };
+            let [c0, r0, c1, r1] = r.bbox_px;
+            tracing::debug!(
+                t = flow.t,
+                area_px = r.area_px,
+                growth = g,
+                static_growth = r.static_growth,
+                fill = r.area_px as f64 / ((c1 - c0) * (r1 - r0)) as f64,
+                cx = r.centre_px[0],
+                cy = r.centre_px[1],
+                dynamic = d as f64 / r.area_px as f64,
+                "growth"
+            );
+        }
+    }
+    *before = Some(now);
+}
+
 /// Debug log: how moving and static objects look to the detector (flow the static scene cannot
 /// explain, rad/s, and uncertainty; the excess stretch of `detector::looming`, 1/s), to tune
 /// its thresholds.
@@ -664,6 +716,7 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics,
     let rate = crate::perception::detector::looming_rate(flow, k, ego, &d, cfg);
     let (mut dyn_certain, mut dyn_loom, mut dyn_rated) = (0usize, 0usize, 0usize);
     let (mut dyn_max_rate, mut dyn_min_rate, mut static_abs_rate) = (0f64, 0f64, Vec::new());
+    let mut sigmas = [Vec::new(), Vec::new()];
     for (i, &o) in frame.object.iter().enumerate() {
         if o == u16::MAX {
             continue;
@@ -682,6 +735,7 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics,
         } else if rate[i].is_finite() {
             static_abs_rate.push(rate[i].abs());
         }
+        sigmas[j].push(flow.sigma(i));
         let s = &mut stats[j];
         s.0 += 1;
         s.1 += m;
@@ -692,6 +746,8 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics,
     }
     let [st, dy] = stats;
     static_abs_rate.sort_by(f64::total_cmp);
+    sigmas.iter_mut().for_each(|v| v.sort_by(f32::total_cmp));
+    let pct = |v: &Vec<f32>, p: usize| v.get(v.len() * p / 100).copied().unwrap_or(0.0);
     tracing::debug!(
         t = frame.t,
         dyn_px = dy.0,
@@ -705,6 +761,10 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, flow: &FlowField, k: &Intrinsics,
         dyn_min_rate,
         static_rate_p999 = static_abs_rate.get(static_abs_rate.len() * 999 / 1000).copied().unwrap_or(0.0),
         static_rate_max = static_abs_rate.last().copied().unwrap_or(0.0),
+        dyn_sigma_p50 = pct(&sigmas[1], 50),
+        static_sigma_p50 = pct(&sigmas[0], 50),
+        static_sigma_p90 = pct(&sigmas[0], 90),
+        static_sigma_p99 = pct(&sigmas[0], 99),
         "detector view"
     );
 }
