@@ -203,13 +203,6 @@ pub struct DetectorConfig {
     /// displacement it finds, and a turning camera's is mostly rotation.
     #[serde(default)]
     pub measured_relative_error: f64,
-    /// An uncertain region whose area grows in place, over one interval, more than this many
-    /// times what a static surface at the depth its flow gives would is a candidate too (see
-    /// `perception::detector::growing`): an object thrown straight at the camera, found by its
-    /// image's growth rather than its flow. 0 (the value for configs written before the key):
-    /// off.
-    #[serde(default)]
-    pub min_growth_per_frame: f64,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -262,7 +255,6 @@ flow_source_keys! {
         max_jump_norm: f64,
         relative_error: f64,
         measured_relative_error: f64,
-        min_growth_per_frame: f64,
     }
 }
 
@@ -762,7 +754,6 @@ impl Config {
                 pos(concat!($p, ".max_jump_norm"), d.max_jump_norm)?;
                 range(concat!($p, ".relative_error"), d.relative_error, 0.0, 10.0)?;
                 range(concat!($p, ".measured_relative_error"), d.measured_relative_error, 0.0, 10.0)?;
-                range(concat!($p, ".min_growth_per_frame"), d.min_growth_per_frame, 0.0, 3.0)?;
             }};
         }
         detector_keys!(d, "detector");

@@ -191,53 +191,6 @@ fn dilate(mask: &[bool], w: usize, h: usize, radius: usize) -> Vec<bool> {
     out
 }
 
-/// Label of a pixel in no component.
-const NO_LABEL: u32 = u32::MAX;
-
-/// The 8-connected components of `mask` (the uncertain rim of a small moving object is a thin
-/// ring): each pixel's component, [`NO_LABEL`] outside the mask, and how many there are.
-fn components(mask: &[bool], w: usize, h: usize) -> (Vec<u32>, usize) {
-    let mut labels = vec![NO_LABEL; w * h];
-    let mut count = 0u32;
-    let mut stack = Vec::new();
-    for start in 0..w * h {
-        if !mask[start] || labels[start] != NO_LABEL {
-            continue;
-        }
-        labels[start] = count;
-        stack.push(start);
-        while let Some(i) = stack.pop() {
-            let (c, r) = (i % w, i / w);
-            for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
-                for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
-                    let j = rr * w + cc;
-                    if mask[j] && labels[j] == NO_LABEL {
-                        labels[j] = count;
-                        stack.push(j);
-                    }
-                }
-            }
-        }
-        count += 1;
-    }
-    (labels, count as usize)
-}
-
-/// Running sums over one blob's pixels.
-#[derive(Clone, Default)]
-struct BlobSums {
-    n: usize,
-    sx: f64,
-    sy: f64,
-    su: f64,
-    sv: f64,
-    sm: f64,
-    fu: f64,
-    fv: f64,
-    ss: f64,
-    bb: [usize; 4],
-}
-
 /// The connected blobs of moving-object pixels in one flow field, largest first: flow across
 /// the static epipolar direction over `min_flow_rad_s` where the flow is uncertain, looming
 /// pixels ([`looming`]) and the uncertain rim around those; blobs covering less than
@@ -276,198 +229,66 @@ pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorCo
             inside && (loom[i] || (uncertain && (joins || a * a + b * b > allowed2)))
         })
         .collect();
-    let (labels, count) = components(&hot, w, h);
-    let mut acc = vec![BlobSums::default(); count];
-    for (i, &l) in labels.iter().enumerate() {
-        if l == NO_LABEL {
+    // Connected components (8-neighbour flood fill) on the hot mask.
+    let mut seen = vec![false; w * h];
+    let mut out = Vec::new();
+    let mut stack = Vec::new();
+    let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
+    for start in 0..w * h {
+        if !hot[start] || seen[start] {
             continue;
         }
-        let a = &mut acc[l as usize];
-        let (c, r) = (i % w, i / w);
-        a.n += 1;
-        a.sx += c as f64 + 0.5;
-        a.sy += r as f64 + 0.5;
-        a.su += indep[i][0];
-        a.sv += indep[i][1];
-        a.sm += indep[i][0].hypot(indep[i][1]);
-        a.fu += flow.u[i] as f64;
-        a.fv += flow.v[i] as f64;
-        a.ss += flow.sigma(i) as f64;
-        a.bb = if a.n == 1 {
-            [c, r, c + 1, r + 1]
-        } else {
-            [a.bb[0].min(c), a.bb[1].min(r), a.bb[2].max(c + 1), a.bb[3].max(r + 1)]
-        };
-    }
-    let mut out = Vec::new();
-    let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
-    for a in acc.iter().filter(|a| a.n >= min_px) {
-        let nf = a.n as f64;
+        seen[start] = true;
+        stack.push(start);
+        let (mut n, mut sx, mut sy, mut su, mut sv, mut sm) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut fu, mut fv, mut ss) = (0.0, 0.0, 0.0);
+        let mut bb = [usize::MAX, usize::MAX, 0, 0];
+        while let Some(i) = stack.pop() {
+            let (c, r) = (i % w, i / w);
+            n += 1;
+            sx += c as f64 + 0.5;
+            sy += r as f64 + 0.5;
+            su += indep[i][0];
+            sv += indep[i][1];
+            sm += indep[i][0].hypot(indep[i][1]);
+            fu += flow.u[i] as f64;
+            fv += flow.v[i] as f64;
+            ss += flow.sigma(i) as f64;
+            bb = [bb[0].min(c), bb[1].min(r), bb[2].max(c + 1), bb[3].max(r + 1)];
+            let mut push = |j: usize| {
+                if hot[j] && !seen[j] {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            };
+            // 8-neighbours: the uncertain rim of a small moving object is a thin ring.
+            for dr in -1i64..=1 {
+                for dc in -1i64..=1 {
+                    let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                    if (dr, dc) != (0, 0) && rr >= 0 && cc >= 0 && rr < h as i64 && cc < w as i64 {
+                        push(rr as usize * w + cc as usize);
+                    }
+                }
+            }
+        }
+        if n < min_px {
+            continue;
+        }
+        let nf = n as f64;
         out.push(Candidate {
-            centre: k.normalise(a.sx / nf, a.sy / nf),
-            image_velocity: Vector2::new(a.su / nf / k.fx / flow.dt_s, a.sv / nf / k.fy / flow.dt_s),
+            centre: k.normalise(sx / nf, sy / nf),
+            image_velocity: Vector2::new(su / nf / k.fx / flow.dt_s, sv / nf / k.fy / flow.dt_s),
             area_fraction: nf / (w * h) as f64,
-            bbox_px: a.bb,
-            centre_px: [a.sx / nf, a.sy / nf],
-            flow_px: [a.fu / nf, a.fv / nf],
-            coherence: (a.su.hypot(a.sv) / a.sm.max(1e-12)).min(1.0),
-            mean_sigma_px: a.ss / nf,
-            mean_independent_px: a.sm / nf,
+            bbox_px: bb,
+            centre_px: [sx / nf, sy / nf],
+            flow_px: [fu / nf, fv / nf],
+            coherence: (su.hypot(sv) / sm.max(1e-12)).min(1.0),
+            mean_sigma_px: ss / nf,
+            mean_independent_px: sm / nf,
         });
     }
     out.sort_by(|a, b| b.area_fraction.total_cmp(&a.area_fraction));
     out
-}
-
-/// A region may grow at most this many times over one interval and still be the same region
-/// (more is a merge with another).
-const MAX_GROWTH_PER_FRAME: f64 = 3.0;
-
-/// At least this share of a region's earlier pixels lie inside it now for it to have grown in
-/// place.
-const MIN_GROWTH_OVERLAP: f64 = 0.5;
-
-/// One connected region of uncertain flow, for the growth cue ([`growing`]).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Region {
-    pub area_px: usize,
-    /// Centroid, pixels.
-    pub centre_px: [f64; 2],
-    pub bbox_px: [usize; 4],
-    /// The area ratio over the interval of a static surface at the depth the region's flow
-    /// gives: (1 + T_z rho)^2, rho fitted to the derotated flow along the static epipolar
-    /// direction over the whole region (see [`looming`]); 1 with the camera still.
-    pub static_growth: f64,
-}
-
-/// The uncertain regions of one flow field and each pixel's region.
-#[derive(Clone, Debug)]
-pub struct Regions {
-    labels: Vec<u32>,
-    pub regions: Vec<Region>,
-}
-
-/// The connected regions of uncertain flow (sigma over `min_sigma_px`, away from the border),
-/// whatever their flow.
-pub fn uncertain_regions(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Regions {
-    let (w, h) = (flow.width, flow.height);
-    let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
-    let mask: Vec<bool> = (0..w * h)
-        .map(|i| {
-            let (c, r) = (i % w, i / w);
-            c >= border && r >= border && c + border < w && r + border < h && flow.sigma(i) > cfg.min_sigma_px as f32
-        })
-        .collect();
-    let (labels, count) = components(&mask, w, h);
-    let rot = ego.derotator(k, flow.dt_s);
-    let tr = ego.velocity_cam_m_s * flow.dt_s;
-    // Per region: pixels, centroid sums, box, and the sums of a . d and |a|^2 of the fit.
-    let mut acc = vec![(0usize, 0.0, 0.0, [usize::MAX, usize::MAX, 0, 0], 0.0, 0.0); count];
-    for (i, &l) in labels.iter().enumerate() {
-        if l == NO_LABEL {
-            continue;
-        }
-        let (c, r) = (i % w, i / w);
-        let (cx, cy) = (c as f64 + 0.5, r as f64 + 0.5);
-        let x = k.normalise(cx, cy);
-        let [u, v] = rot.apply(cx, cy, flow.u[i] as f64, flow.v[i] as f64);
-        let a = Vector2::new(x.x * tr.z - tr.x, x.y * tr.z - tr.y);
-        let e = &mut acc[l as usize];
-        e.0 += 1;
-        e.1 += cx;
-        e.2 += cy;
-        e.3 = [e.3[0].min(c), e.3[1].min(r), e.3[2].max(c + 1), e.3[3].max(r + 1)];
-        e.4 += a.x * u / k.fx + a.y * v / k.fy;
-        e.5 += a.norm_squared();
-    }
-    let regions = acc
-        .into_iter()
-        .map(|(n, sx, sy, bbox_px, ad, aa)| {
-            let rho = if aa > 1e-12 { (ad / aa).max(0.0) } else { 0.0 };
-            let scale = 1.0 + tr.z.max(0.0) * rho;
-            Region {
-                area_px: n,
-                centre_px: [sx / n as f64, sy / n as f64],
-                bbox_px,
-                static_growth: if scale.is_finite() { scale * scale } else { 1.0 },
-            }
-        })
-        .collect();
-    Regions { labels, regions }
-}
-
-impl Regions {
-    /// The region pixel `i` is in, if any.
-    pub fn region_of(&self, i: usize) -> Option<usize> {
-        self.labels.get(i).filter(|l| **l != NO_LABEL).map(|l| *l as usize)
-    }
-}
-
-/// Per region of `now`, how many times larger it is than the region of `before` that most of
-/// its pixels were in, where at least [`MIN_GROWTH_OVERLAP`] of that region's pixels are in it
-/// (it grew in place); None where none was.
-pub fn growths(before: &Regions, now: &Regions) -> Vec<Option<f64>> {
-    if before.labels.len() != now.labels.len() {
-        return vec![None; now.regions.len()];
-    }
-    let mut overlap = std::collections::HashMap::<(u32, u32), usize>::new();
-    for (&a, &b) in now.labels.iter().zip(&before.labels) {
-        if a != NO_LABEL && b != NO_LABEL {
-            *overlap.entry((a, b)).or_default() += 1;
-        }
-    }
-    let mut best: Vec<Option<(u32, usize)>> = vec![None; now.regions.len()];
-    for (&(a, b), &n) in &overlap {
-        let e = &mut best[a as usize];
-        if e.is_none_or(|(_, m)| n > m) {
-            *e = Some((b, n));
-        }
-    }
-    now.regions
-        .iter()
-        .zip(best)
-        .map(|(r, b)| {
-            let (p, n) = b?;
-            let earlier = before.regions[p as usize].area_px as f64;
-            (n as f64 >= MIN_GROWTH_OVERLAP * earlier).then(|| r.area_px as f64 / earlier)
-        })
-        .collect()
-}
-
-/// The growth cue: the largest uncertain region of `now` that grew in place from one of
-/// `before` (the earlier interval's regions) more than `min_growth_per_frame` times what a
-/// static surface at its depth would. An object thrown straight at the camera makes little
-/// flow across the static epipolar lines, and the flow an estimator gives it is too rough
-/// to differentiate ([`looming`]), but its image is all uncertain (it occludes what is behind
-/// it) and grows fast where it is: a ball 1.5 m off, closing at 5 m/s, 1.4 times a frame at
-/// 15 Hz, where a static surface at that distance approached at 1 m/s grows 1.1 times. Off
-/// (None) when the key is 0.
-pub fn growing(before: &Regions, now: &Regions, k: &Intrinsics, flow: &FlowField, cfg: &DetectorConfig) -> Option<Candidate> {
-    if cfg.min_growth_per_frame <= 0.0 {
-        return None;
-    }
-    let (w, h) = (flow.width, flow.height);
-    let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
-    let found = now.regions.iter().zip(growths(before, now)).filter_map(|(r, g)| {
-        let growth = g?;
-        let grew = growth >= cfg.min_growth_per_frame * r.static_growth && growth <= MAX_GROWTH_PER_FRAME;
-        (r.area_px >= min_px && grew).then_some((r, growth))
-    });
-    let (r, growth) = found.max_by_key(|(r, _)| r.area_px)?;
-    tracing::debug!(t = flow.t, area_px = r.area_px, growth, static_growth = r.static_growth, centre = ?r.centre_px, "growing region");
-    let [cx, cy] = r.centre_px;
-    Some(Candidate {
-        centre: k.normalise(cx, cy),
-        // Straight at the camera: the dodge goes away from where it is.
-        image_velocity: Vector2::zeros(),
-        area_fraction: r.area_px as f64 / (w * h) as f64,
-        bbox_px: r.bbox_px,
-        centre_px: r.centre_px,
-        flow_px: [0.0, 0.0],
-        coherence: 0.0,
-        mean_sigma_px: 0.0,
-        mean_independent_px: 0.0,
-    })
 }
 
 /// The largest of [`blobs`], if any.
@@ -483,8 +304,6 @@ pub struct DynamicDetector {
     last: Option<Vector2<f64>>,
     /// Bounding box of the newest frame's candidate, confirmed or not.
     last_bbox: Option<[usize; 4]>,
-    /// The newest frame's uncertain regions, for the growth cue.
-    regions: Option<Regions>,
 }
 
 impl DynamicDetector {
@@ -494,7 +313,6 @@ impl DynamicDetector {
             streak: 0,
             last: None,
             last_bbox: None,
-            regions: None,
         }
     }
 
@@ -504,13 +322,7 @@ impl DynamicDetector {
         self.last_bbox
     }
 
-    /// Forget every frame so far (the flow of a frame failed: the next one is no interval on).
     pub fn reset(&mut self) {
-        self.end_streak();
-        self.regions = None;
-    }
-
-    fn end_streak(&mut self) {
         self.streak = 0;
         self.last = None;
         self.last_bbox = None;
@@ -518,14 +330,7 @@ impl DynamicDetector {
 
     /// Feed the flow of one frame pair; a threat once the candidate has persisted.
     pub fn update(&mut self, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion) -> Option<Threat> {
-        let mut c = candidate(flow, k, ego, &self.cfg);
-        if self.cfg.min_growth_per_frame > 0.0 {
-            let now = uncertain_regions(flow, k, ego, &self.cfg);
-            if c.is_none() {
-                c = self.regions.as_ref().and_then(|before| growing(before, &now, k, flow, &self.cfg));
-            }
-            self.regions = Some(now);
-        }
+        let c = candidate(flow, k, ego, &self.cfg);
         if let Some(c) = &c {
             tracing::debug!(t = flow.t, area = c.area_fraction, centre = ?c.centre, "candidate");
         }
@@ -535,7 +340,7 @@ impl DynamicDetector {
     /// Same, from an already-computed candidate (for tests and replay).
     pub fn update_with(&mut self, cand: Option<Candidate>, t: f64) -> Option<Threat> {
         let Some(c) = cand else {
-            self.end_streak();
+            self.reset();
             return None;
         };
         let near_last = self.last.is_none_or(|p| (p - c.centre).norm() <= self.cfg.max_jump_norm);

@@ -219,7 +219,6 @@ pub fn run_recorded(
     // `free_space.baseline_frames` ago (free space's longer baseline).
     let baseline = cfg.free_space.baseline_frames.max(1) as usize;
     let mut history: VecDeque<Frame> = VecDeque::new();
-    let mut regions_before = None;
     let mut pending: VecDeque<Pending> = VecDeque::new();
     let mut path = 0.0;
     let mut min_clear = f64::INFINITY;
@@ -276,15 +275,6 @@ pub fn run_recorded(
                                 if kind != FlowKind::Oracle {
                                     debug_against_truth(&pair, &flow, &intr, &ego, cfg, kind);
                                     debug_blobs(&scene, prev, &frame, &flow, &intr, &ego, &cfg.for_flow(kind).detector);
-                                    debug_growth(
-                                        &scene,
-                                        &frame,
-                                        &flow,
-                                        &intr,
-                                        &ego,
-                                        &cfg.for_flow(kind).detector,
-                                        &mut regions_before,
-                                    );
                                 }
                                 debug_memory(&scene, pilot.memory(), frame.t, &vehicle.position);
                                 debug_near_points(&scene, prev, &truth, &flow, &intr, &ego, cfg);
@@ -663,48 +653,6 @@ fn debug_blobs(
             "blob"
         );
     }
-}
-
-/// Debug log: every uncertain region that grew in place over the interval
-/// (`detector::growths`) at least 1.2 times, with its share of moving-object pixels, to tune
-/// the growth cue.
-fn debug_growth(
-    scene: &Scene,
-    frame: &Frame,
-    flow: &FlowField,
-    k: &Intrinsics,
-    ego: &EgoMotion,
-    cfg: &crate::config::DetectorConfig,
-    before: &mut Option<crate::perception::detector::Regions>,
-) {
-    use crate::perception::detector::{growths, uncertain_regions};
-    let now = uncertain_regions(flow, k, ego, cfg);
-    if let Some(b) = before.as_ref() {
-        let mut dyn_px = vec![0usize; now.regions.len()];
-        for (i, &o) in frame.object.iter().enumerate() {
-            if o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic {
-                if let Some(r) = now.region_of(i) {
-                    dyn_px[r] += 1;
-                }
-            }
-        }
-        for ((r, g), d) in now.regions.iter().zip(growths(b, &now)).zip(dyn_px) {
-            let Some(g) = g.filter(|g| *g >= 1.2) else { continue };
-            let [c0, r0, c1, r1] = r.bbox_px;
-            tracing::debug!(
-                t = flow.t,
-                area_px = r.area_px,
-                growth = g,
-                static_growth = r.static_growth,
-                fill = r.area_px as f64 / ((c1 - c0) * (r1 - r0)) as f64,
-                cx = r.centre_px[0],
-                cy = r.centre_px[1],
-                dynamic = d as f64 / r.area_px as f64,
-                "growth"
-            );
-        }
-    }
-    *before = Some(now);
 }
 
 /// Debug log: how moving and static objects look to the detector (flow the static scene cannot
