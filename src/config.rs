@@ -203,6 +203,12 @@ pub struct DetectorConfig {
     /// displacement it finds, and a turning camera's is mostly rotation.
     #[serde(default)]
     pub measured_relative_error: f64,
+    /// Pixels whose flow ends within the ignored border or outside the image are ignored too
+    /// (false, the value for configs written before the key: kept): what leaves the view has no
+    /// match in the next frame, so an estimator's flow there is a guess and its uncertainty is
+    /// no sign of motion.
+    #[serde(default)]
+    pub ignore_leaving_view: bool,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -255,6 +261,7 @@ flow_source_keys! {
         max_jump_norm: f64,
         relative_error: f64,
         measured_relative_error: f64,
+        ignore_leaving_view: bool,
     }
 }
 
@@ -1086,6 +1093,7 @@ mod tests {
         let newer = [
             "relative_error",
             "measured_relative_error",
+            "ignore_leaving_view",
             "accumulate_frames",
             "baseline_frames",
             "oracle_for",
@@ -1104,6 +1112,7 @@ mod tests {
         let o = Config::from_toml_str(&old, "old.toml").unwrap();
         assert_eq!((o.detector.relative_error, o.free_space.accumulate_frames), (0.0, 1));
         assert_eq!(o.detector.measured_relative_error, 0.0);
+        assert!(!o.detector.ignore_leaving_view);
         assert_eq!(o.free_space.baseline_frames, 1);
         assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow);
         assert_eq!((o.memory.confirm_frames, o.memory.confirm_window_s), (1, 0.0));

@@ -297,6 +297,9 @@ impl Pilot {
             dodged = self.dodge.count > before;
             if dodged {
                 tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, motion = ?th.image_velocity, dir = ?self.dodge.active(), "dodge");
+            } else {
+                // Within the refractory time of the last dodge (or its push and brake).
+                tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, "threat during refractory time");
             }
         }
         if let Some(f) = &percept.free {

@@ -220,13 +220,18 @@ pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorCo
         .map(|i| {
             let (c, r) = (i % w, i / w);
             let inside = c >= border && r >= border && c + border < w && r + border < h;
+            let stays = !cfg.ignore_leaving_view || {
+                let (x, y) = (c as f32 + 0.5 + flow.u[i], r as f32 + 0.5 + flow.v[i]);
+                let b = border as f32;
+                x >= b && y >= b && x < (w - border) as f32 && y < (h - border) as f32
+            };
             let [a, b] = indep[i];
             let uncertain = flow.sigma(i) > cfg.min_sigma_px as f32;
             let joins = near_loom.as_ref().is_some_and(|n| n[i]);
             let d2 = d[i][0] * d[i][0] + d[i][1] * d[i][1];
             let m2 = (flow.u[i] * flow.u[i] + flow.v[i] * flow.v[i]) as f64;
             let allowed2 = thresh2.max(rel2 * d2).max(measured_rel2 * m2);
-            inside && (loom[i] || (uncertain && (joins || a * a + b * b > allowed2)))
+            inside && stays && (loom[i] || (uncertain && (joins || a * a + b * b > allowed2)))
         })
         .collect();
     // Connected components (8-neighbour flood fill) on the hot mask.
@@ -495,6 +500,28 @@ mod tests {
         let mut still = flow_with_blob(0.0, None);
         paint_add(&mut still, 55..65, 95..105, (0.0, 4.0));
         assert!(candidate(&still, &k, &EGO, &d).is_some());
+    }
+
+    #[test]
+    fn flow_that_leaves_the_view_is_ignored_with_ignore_leaving_view() {
+        // Near the bottom edge, 12 px of uncertain flow downward: it ends past the ignored
+        // border, where the next frame holds no match for it.
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut leaving = flow_with_blob(0.0, None);
+        paint(&mut leaving, 104..114, 75..85, (None, Some(12.0)));
+        let mut d = cfg.detector.clone();
+        assert!(!d.ignore_leaving_view, "off by default");
+        assert!(candidate(&leaving, &k, &EGO, &d).is_some(), "without the key it is motion");
+        d.ignore_leaving_view = true;
+        assert!(candidate(&leaving, &k, &EGO, &d).is_none(), "it leaves the view");
+        // The same flow where it stays in view, and flow coming into view at the edge, remain.
+        let mut inside = flow_with_blob(0.0, None);
+        paint(&mut inside, 55..65, 75..85, (None, Some(12.0)));
+        assert!(candidate(&inside, &k, &EGO, &d).is_some());
+        let mut entering = flow_with_blob(0.0, None);
+        paint(&mut entering, 104..114, 75..85, (None, Some(-12.0)));
+        assert!(candidate(&entering, &k, &EGO, &d).is_some());
     }
 
     #[test]
