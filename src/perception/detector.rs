@@ -234,21 +234,14 @@ pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorCo
             inside && stays && (loom[i] || (uncertain && (joins || a * a + b * b > allowed2)))
         })
         .collect();
-    // Connected components (8-neighbour flood fill) on the hot mask.
-    let mut seen = vec![false; w * h];
     let mut out = Vec::new();
-    let mut stack = Vec::new();
     let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
-    for start in 0..w * h {
-        if !hot[start] || seen[start] {
-            continue;
-        }
-        seen[start] = true;
-        stack.push(start);
+    // 8-neighbours: the uncertain rim of a small moving object is a thin ring.
+    for_each_region(&hot, w, h, |region| {
         let (mut n, mut sx, mut sy, mut su, mut sv, mut sm) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
         let (mut fu, mut fv, mut ss) = (0.0, 0.0, 0.0);
         let mut bb = [usize::MAX, usize::MAX, 0, 0];
-        while let Some(i) = stack.pop() {
+        for &i in region {
             let (c, r) = (i % w, i / w);
             n += 1;
             sx += c as f64 + 0.5;
@@ -260,24 +253,9 @@ pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorCo
             fv += flow.v[i] as f64;
             ss += flow.sigma(i) as f64;
             bb = [bb[0].min(c), bb[1].min(r), bb[2].max(c + 1), bb[3].max(r + 1)];
-            let mut push = |j: usize| {
-                if hot[j] && !seen[j] {
-                    seen[j] = true;
-                    stack.push(j);
-                }
-            };
-            // 8-neighbours: the uncertain rim of a small moving object is a thin ring.
-            for dr in -1i64..=1 {
-                for dc in -1i64..=1 {
-                    let (rr, cc) = (r as i64 + dr, c as i64 + dc);
-                    if (dr, dc) != (0, 0) && rr >= 0 && cc >= 0 && rr < h as i64 && cc < w as i64 {
-                        push(rr as usize * w + cc as usize);
-                    }
-                }
-            }
         }
         if n < min_px {
-            continue;
+            return;
         }
         let nf = n as f64;
         out.push(Candidate {
@@ -291,9 +269,41 @@ pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorCo
             mean_sigma_px: ss / nf,
             mean_independent_px: sm / nf,
         });
-    }
+    });
     out.sort_by(|a, b| b.area_fraction.total_cmp(&a.area_fraction));
     out
+}
+
+/// Calls `visit` with the pixel indices of each 8-connected region of `mask` (`w` x `h`, row
+/// major), in the order a depth-first flood fill reaches them.
+pub fn for_each_region(mask: &[bool], w: usize, h: usize, mut visit: impl FnMut(&[usize])) {
+    let mut seen = vec![false; w * h];
+    let (mut stack, mut region) = (Vec::new(), Vec::new());
+    for start in 0..w * h {
+        if !mask[start] || seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        stack.push(start);
+        region.clear();
+        while let Some(i) = stack.pop() {
+            region.push(i);
+            let (c, r) = (i % w, i / w);
+            for dr in -1i64..=1 {
+                for dc in -1i64..=1 {
+                    let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                    if (dr, dc) != (0, 0) && rr >= 0 && cc >= 0 && rr < h as i64 && cc < w as i64 {
+                        let j = rr as usize * w + cc as usize;
+                        if mask[j] && !seen[j] {
+                            seen[j] = true;
+                            stack.push(j);
+                        }
+                    }
+                }
+            }
+        }
+        visit(&region);
+    }
 }
 
 /// The largest of [`blobs`], if any.

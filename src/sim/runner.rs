@@ -655,6 +655,77 @@ fn debug_blobs(
     }
 }
 
+/// The flow's photometric residual at each pixel of `prev`, |next(x + f(x)) - prev(x)| in grey
+/// levels (bilinear in `next`); None where the flow leaves the image.
+fn photometric_residual(prev: &Frame, next: &Frame, flow: &FlowField) -> Vec<Option<f32>> {
+    let (w, h) = (flow.width, flow.height);
+    let sample = |x: f32, y: f32| -> Option<f32> {
+        if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f32 && y <= (h - 1) as f32) {
+            return None;
+        }
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        let p = |c: usize, r: usize| f32::from(next.image[r * w + c]);
+        Some((1.0 - fy) * ((1.0 - fx) * p(x0, y0) + fx * p(x1, y0)) + fy * ((1.0 - fx) * p(x0, y1) + fx * p(x1, y1)))
+    };
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as f32 + flow.u[i], (i / w) as f32 + flow.v[i]);
+            sample(x, y).map(|n| (n - f32::from(prev.image[i])).abs())
+        })
+        .collect()
+}
+
+/// Debug log: the 8-connected regions of residual over 50 grey levels where sigma is over
+/// `min_sigma_px` (off the detector's border): the largest and its share of moving-object
+/// pixels, the largest with under 30 % of them (its box and mean sigma), and the largest with
+/// more (its mean sigma).
+fn debug_residual_regions(scene: &Scene, frame: &Frame, flow: &FlowField, residual: &[Option<f32>], cfg: &crate::config::DetectorConfig) {
+    let (w, h) = (flow.width, flow.height);
+    let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
+    let hot: Vec<bool> = (0..w * h)
+        .map(|i| {
+            let (c, r) = (i % w, i / w);
+            let inside = c >= border && r >= border && c + border < w && r + border < h;
+            inside && flow.sigma(i) > cfg.min_sigma_px as f32 && residual[i].is_some_and(|e| e > 50.0)
+        })
+        .collect();
+    let (mut best, mut best_dyn, mut best_static) = (0usize, 0.0f64, 0usize);
+    let (mut static_bb, mut static_sigma, mut best_ball, mut ball_sigma) = ([0usize; 4], 0.0f64, 0usize, 0.0f64);
+    crate::perception::detector::for_each_region(&hot, w, h, |region| {
+        let n = region.len();
+        let (mut nd, mut sg, mut bb) = (0usize, 0.0f64, [usize::MAX, usize::MAX, 0, 0]);
+        for &i in region {
+            sg += f64::from(flow.sigma(i));
+            bb = [bb[0].min(i % w), bb[1].min(i / w), bb[2].max(i % w), bb[3].max(i / w)];
+            let o = frame.object[i];
+            nd += usize::from(o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic);
+        }
+        let share = nd as f64 / n as f64;
+        if n > best {
+            (best, best_dyn) = (n, share);
+        }
+        if share < 0.3 && n > best_static {
+            (best_static, static_bb, static_sigma) = (n, bb, sg / n as f64);
+        }
+        if share >= 0.3 && n > best_ball {
+            (best_ball, ball_sigma) = (n, sg / n as f64);
+        }
+    });
+    tracing::debug!(
+        t = frame.t,
+        largest = best,
+        largest_dyn_share = best_dyn,
+        largest_static = best_static,
+        ?static_bb,
+        static_sigma,
+        best_ball,
+        ball_sigma,
+        "residual regions"
+    );
+}
+
 /// Debug log: how moving and static objects look to the detector (flow the static scene cannot
 /// explain, rad/s, and uncertainty; the excess stretch of `detector::looming`, 1/s), to tune
 /// its thresholds.
@@ -667,82 +738,9 @@ fn debug_dynamic(
     ego: &EgoMotion,
     cfg: &crate::config::DetectorConfig,
 ) {
-    // Photometric residual of the flow: |next(x + f(x)) - prev(x)|, grey levels.
-    let (w, h) = (flow.width, flow.height);
-    let sample = |img: &[u8], x: f32, y: f32| -> Option<f32> {
-        if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f32 && y <= (h - 1) as f32) {
-            return None;
-        }
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
-        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-        let p = |c: usize, r: usize| f32::from(img[r * w + c]);
-        Some((1.0 - fy) * ((1.0 - fx) * p(x0, y0) + fx * p(x1, y0)) + fy * ((1.0 - fx) * p(x0, y1) + fx * p(x1, y1)))
-    };
+    let residual = photometric_residual(frame, next, flow);
+    debug_residual_regions(scene, frame, flow, &residual, cfg);
     let mut resid = [Vec::new(), Vec::new()];
-    // Connected regions of residual over 50 grey levels (off the detector's border): the
-    // largest, its share of moving-object pixels, and the largest with under 30 % of them.
-    let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
-    let hot: Vec<bool> = (0..w * h)
-        .map(|i| {
-            let (c, r) = (i % w, i / w);
-            let inside = c >= border && r >= border && c + border < w && r + border < h;
-            let (x, y) = (c as f32 + flow.u[i], r as f32 + flow.v[i]);
-            inside
-                && flow.sigma(i) > cfg.min_sigma_px as f32
-                && sample(&next.image, x, y).is_some_and(|n| (n - f32::from(frame.image[i])).abs() > 50.0)
-        })
-        .collect();
-    let (mut best, mut best_dyn, mut best_static) = (0usize, 0.0f64, 0usize);
-    let (mut static_bb, mut static_sigma, mut best_ball, mut ball_sigma) = ([0usize; 4], 0.0f64, 0usize, 0.0f64);
-    let mut seen = vec![false; w * h];
-    for start in 0..w * h {
-        if !hot[start] || seen[start] {
-            continue;
-        }
-        seen[start] = true;
-        let mut stack = vec![start];
-        let (mut n, mut nd, mut sg, mut bb) = (0usize, 0usize, 0.0f64, [usize::MAX, usize::MAX, 0, 0]);
-        while let Some(i) = stack.pop() {
-            n += 1;
-            sg += f64::from(flow.sigma(i));
-            bb = [bb[0].min(i % w), bb[1].min(i / w), bb[2].max(i % w), bb[3].max(i / w)];
-            let o = frame.object[i];
-            nd += usize::from(o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic);
-            let (c, r) = ((i % w) as isize, (i / w) as isize);
-            for (dc, dr) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
-                let (cc, rr) = (c + dc, r + dr);
-                if cc >= 0 && rr >= 0 && (cc as usize) < w && (rr as usize) < h {
-                    let j = rr as usize * w + cc as usize;
-                    if hot[j] && !seen[j] {
-                        seen[j] = true;
-                        stack.push(j);
-                    }
-                }
-            }
-        }
-        let share = nd as f64 / n as f64;
-        if n > best {
-            (best, best_dyn) = (n, share);
-        }
-        if share < 0.3 && n > best_static {
-            (best_static, static_bb, static_sigma) = (n, bb, sg / n as f64);
-        }
-        if share >= 0.3 && n > best_ball {
-            (best_ball, ball_sigma) = (n, sg / n as f64);
-        }
-    }
-    tracing::debug!(
-        t = frame.t,
-        largest = best,
-        largest_dyn_share = best_dyn,
-        largest_static = best_static,
-        ?static_bb,
-        static_sigma,
-        best_ball,
-        ball_sigma,
-        "residual regions"
-    );
     let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
     let d = crate::perception::detector::derotated(flow, &ego.derotator(k, flow.dt_s));
     let rate = crate::perception::detector::looming_rate(flow, k, ego, &d, cfg);
@@ -768,9 +766,8 @@ fn debug_dynamic(
             static_abs_rate.push(rate[i].abs());
         }
         sigmas[j].push(flow.sigma(i));
-        let (x, y) = ((i % w) as f32 + flow.u[i], (i / w) as f32 + flow.v[i]);
-        if let Some(n) = sample(&next.image, x, y) {
-            resid[j].push((n - f32::from(frame.image[i])).abs());
+        if let Some(e) = residual[i] {
+            resid[j].push(e);
         }
         let s = &mut stats[j];
         s.0 += 1;
