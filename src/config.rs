@@ -129,6 +129,56 @@ pub struct FlowConfig {
     pub onnx_execution_provider: String,
     /// ONNX Runtime intra-op threads (0: its default, all cores).
     pub onnx_threads: usize,
+    /// The flow sources whose flow is refit where the images say it is wrong (see
+    /// `flow::refit`; empty, the value for configs written before the key: none).
+    #[serde(default)]
+    pub refit_sources: Vec<crate::flow::FlowKind>,
+    /// Refit: a pixel is wrong where the flow carries it to a grey level this far off ...
+    #[serde(default = "refit_min_residual")]
+    pub refit_min_residual: f64,
+    /// ... and its sigma is over this, pixels.
+    #[serde(default = "refit_min_sigma_px")]
+    pub refit_min_sigma_px: f64,
+    /// Refit: connected regions of such pixels smaller than this fraction of the image are left.
+    #[serde(default = "refit_min_area_fraction")]
+    pub refit_min_area_fraction: f64,
+    /// Refit: a region takes the motion found when it leaves at most this share of the flow's
+    /// residual there.
+    #[serde(default = "refit_max_residual_ratio")]
+    pub refit_max_residual_ratio: f64,
+    /// ... and at most this mean residual, grey levels (a textured surface the flow got wrong
+    /// finds some poor fit among the hypotheses; a moving object's own motion fits it well) ...
+    #[serde(default = "refit_max_residual")]
+    pub refit_max_residual: f64,
+    /// ... and is at least this many times better than any shift 3 px or more away
+    /// ([`crate::flow::refit::Expansion::distinctness`]: a repeating texture fits several).
+    #[serde(default = "refit_min_distinctness")]
+    pub refit_min_distinctness: f64,
+    /// Refit: at most this many regions a frame, the largest.
+    #[serde(default = "refit_max_regions")]
+    pub refit_max_regions: usize,
+}
+
+fn refit_min_residual() -> f64 {
+    50.0
+}
+fn refit_min_sigma_px() -> f64 {
+    0.8
+}
+fn refit_min_area_fraction() -> f64 {
+    0.0005
+}
+fn refit_max_residual_ratio() -> f64 {
+    0.5
+}
+fn refit_max_residual() -> f64 {
+    15.0
+}
+fn refit_min_distinctness() -> f64 {
+    1.3
+}
+fn refit_max_regions() -> usize {
+    8
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -209,6 +259,12 @@ pub struct DetectorConfig {
     /// no sign of motion.
     #[serde(default)]
     pub ignore_leaving_view: bool,
+    /// Every blob of a frame is chained with the last frame's blobs, not only the largest
+    /// (false, the value for configs written before the key: the largest only): with estimated
+    /// flow a larger false blob elsewhere in one frame otherwise breaks a moving object's
+    /// frames-running count.
+    #[serde(default)]
+    pub track_every_blob: bool,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -262,6 +318,7 @@ flow_source_keys! {
         relative_error: f64,
         measured_relative_error: f64,
         ignore_leaving_view: bool,
+        track_every_blob: bool,
     }
 }
 
@@ -732,6 +789,13 @@ impl Config {
             });
         }
         range("flow.onnx_threads", f.onnx_threads as f64, 0.0, 256.0)?;
+        range("flow.refit_min_residual", f.refit_min_residual, 0.0, 255.0)?;
+        nonneg("flow.refit_min_sigma_px", f.refit_min_sigma_px)?;
+        range("flow.refit_min_area_fraction", f.refit_min_area_fraction, 0.0, 1.0)?;
+        range("flow.refit_max_residual_ratio", f.refit_max_residual_ratio, 0.0, 1.0)?;
+        range("flow.refit_max_residual", f.refit_max_residual, 0.0, 255.0)?;
+        range("flow.refit_min_distinctness", f.refit_min_distinctness, 1.0, 100.0)?;
+        range("flow.refit_max_regions", f.refit_max_regions as f64, 0.0, 1000.0)?;
         if !["ultrafast", "fast", "medium"].contains(&f.dis_preset.as_str()) {
             return Err(ConfigError::Invalid {
                 key: "flow.dis_preset",
@@ -1094,6 +1158,8 @@ mod tests {
             "relative_error",
             "measured_relative_error",
             "ignore_leaving_view",
+            "track_every_blob",
+            "refit_",
             "accumulate_frames",
             "baseline_frames",
             "oracle_for",
@@ -1112,7 +1178,8 @@ mod tests {
         let o = Config::from_toml_str(&old, "old.toml").unwrap();
         assert_eq!((o.detector.relative_error, o.free_space.accumulate_frames), (0.0, 1));
         assert_eq!(o.detector.measured_relative_error, 0.0);
-        assert!(!o.detector.ignore_leaving_view);
+        assert!(!o.detector.ignore_leaving_view && !o.detector.track_every_blob);
+        assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);
         assert_eq!(o.free_space.baseline_frames, 1);
         assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow);
         assert_eq!((o.memory.confirm_frames, o.memory.confirm_window_s), (1, 0.0));

@@ -10,6 +10,7 @@ pub mod farneback;
 pub mod flo;
 pub mod onnx;
 pub mod oracle;
+pub mod refit;
 pub mod viz;
 
 use crate::sim::render::TrueFlow;
@@ -156,10 +157,15 @@ impl FlowKind {
 }
 
 pub fn build(kind: FlowKind, cfg: &crate::config::FlowConfig) -> Result<Box<dyn FlowEstimator>, FlowError> {
-    Ok(match kind {
+    let est: Box<dyn FlowEstimator> = match kind {
         FlowKind::Oracle => Box::new(oracle::OracleFlow::new(cfg)),
         FlowKind::Dis => Box::new(dis::DisFlow::new(cfg)?),
         FlowKind::Farneback => Box::new(farneback::FarnebackFlow::new(cfg)),
         FlowKind::Onnx => Box::new(onnx::OnnxFlow::new(cfg)?),
+    };
+    Ok(if cfg.refit_sources.contains(&kind) {
+        Box::new(refit::Refit::new(est, cfg))
+    } else {
+        est
     })
 }

@@ -63,7 +63,7 @@ fn independent_at(flow: &FlowField, k: &Intrinsics, vc: &nalgebra::Vector3<f64>,
 /// The part of the derotated flow `[u, v]` at pixel centre `(c, r)` across the static
 /// epipolar direction.
 #[inline]
-fn independent_of(k: &Intrinsics, vc: &nalgebra::Vector3<f64>, c: f64, r: f64, [u, v]: [f64; 2]) -> [f64; 2] {
+pub(crate) fn independent_of(k: &Intrinsics, vc: &nalgebra::Vector3<f64>, c: f64, r: f64, [u, v]: [f64; 2]) -> [f64; 2] {
     let n = k.normalise(c, r);
     let (ex, ey) = (n.x * vc.z - vc.x, n.y * vc.z - vc.y);
     let el2 = ex * ex + ey * ey;
@@ -311,13 +311,14 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
     blobs(flow, k, ego, cfg).into_iter().next()
 }
 
-/// Stateful two-frames-running filter over [`candidate`].
+/// Stateful frames-running filter over [`blobs`]: the largest blob of each frame, or every
+/// blob with `track_every_blob`, chained with the last frame's within `max_jump_norm`.
 #[derive(Clone, Debug)]
 pub struct DynamicDetector {
     cfg: DetectorConfig,
-    streak: u32,
-    last: Option<Vector2<f64>>,
-    /// Bounding box of the newest frame's candidate, confirmed or not.
+    /// The last frame's tracked blobs: centre and how many frames running it has been seen.
+    last: Vec<(Vector2<f64>, u32)>,
+    /// Bounding box of the newest frame's largest blob, confirmed or not.
     last_bbox: Option<[usize; 4]>,
 }
 
@@ -325,8 +326,7 @@ impl DynamicDetector {
     pub fn new(cfg: DetectorConfig) -> Self {
         Self {
             cfg,
-            streak: 0,
-            last: None,
+            last: Vec::new(),
             last_bbox: None,
         }
     }
@@ -338,31 +338,41 @@ impl DynamicDetector {
     }
 
     pub fn reset(&mut self) {
-        self.streak = 0;
-        self.last = None;
+        self.last.clear();
         self.last_bbox = None;
     }
 
-    /// Feed the flow of one frame pair; a threat once the candidate has persisted.
+    /// Feed the flow of one frame pair; a threat once a candidate has persisted.
     pub fn update(&mut self, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion) -> Option<Threat> {
-        let c = candidate(flow, k, ego, &self.cfg);
-        if let Some(c) = &c {
-            tracing::debug!(t = flow.t, area = c.area_fraction, centre = ?c.centre, "candidate");
+        let mut all = blobs(flow, k, ego, &self.cfg);
+        if !self.cfg.track_every_blob {
+            all.truncate(1);
         }
-        self.update_with(c, flow.t)
+        if let Some(c) = all.first() {
+            tracing::debug!(t = flow.t, area = c.area_fraction, centre = ?c.centre, blobs = all.len(), "candidate");
+        }
+        self.update_all(all, flow.t)
     }
 
     /// Same, from an already-computed candidate (for tests and replay).
     pub fn update_with(&mut self, cand: Option<Candidate>, t: f64) -> Option<Threat> {
-        let Some(c) = cand else {
-            self.reset();
-            return None;
-        };
-        let near_last = self.last.is_none_or(|p| (p - c.centre).norm() <= self.cfg.max_jump_norm);
-        self.streak = if near_last { self.streak + 1 } else { 1 };
-        self.last = Some(c.centre);
-        self.last_bbox = Some(c.bbox_px);
-        (self.streak >= self.cfg.consecutive_frames).then_some(Threat {
+        self.update_all(cand.into_iter().collect(), t)
+    }
+
+    /// Same, from one frame's candidates, largest first: each continues the longest run of the
+    /// last frame's within `max_jump_norm`; the threat is the largest whose run is long enough.
+    pub fn update_all(&mut self, cands: Vec<Candidate>, t: f64) -> Option<Threat> {
+        let runs: Vec<u32> = cands
+            .iter()
+            .map(|c| {
+                let before = self.last.iter().filter(|(p, _)| (p - c.centre).norm() <= self.cfg.max_jump_norm);
+                1 + before.map(|(_, n)| *n).max().unwrap_or(0)
+            })
+            .collect();
+        self.last = cands.iter().zip(&runs).map(|(c, n)| (c.centre, *n)).collect();
+        self.last_bbox = cands.first().map(|c| c.bbox_px);
+        let (c, _) = cands.iter().zip(&runs).find(|(_, n)| **n >= self.cfg.consecutive_frames)?;
+        Some(Threat {
             t,
             centre: c.centre,
             image_velocity: c.image_velocity,
@@ -454,6 +464,45 @@ mod tests {
         // Not a threat yet, but its box is known (the memory leaves it out).
         let b = d.candidate_bbox().expect("a candidate's box");
         assert!(b[0] <= 95 && b[2] >= 104 && b[1] <= 55 && b[3] >= 64, "{b:?}");
+    }
+
+    #[test]
+    fn a_larger_false_blob_elsewhere_breaks_the_run_unless_every_blob_is_tracked() {
+        // An object (10 x 10 px) moving left across two frames, and in each frame a larger false
+        // blob (14 x 14 px) somewhere else: the first frame's lower left, the second's upper right.
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let frame = |t: f64, obj_c: usize, false_at: (usize, usize)| {
+            let mut f = flow_with_blob(t, Some((obj_c, 60)));
+            let (r, c) = false_at;
+            paint(&mut f, r..r + 14, c..c + 14, (None, Some(10.0)));
+            f
+        };
+        let (a, b) = (frame(0.0, 100, (90, 20)), frame(0.07, 98, (10, 130)));
+        let first = blobs(&a, &k, &EGO, &cfg.detector);
+        assert_eq!(first.len(), 2);
+        assert!(first[0].centre_px[0] < 40.0, "the false blob is the largest");
+        let mut d = DynamicDetector::new(cfg.detector.clone());
+        assert!(!cfg.detector.track_every_blob, "off by default");
+        assert!(d.update(&a, &k, &EGO).is_none());
+        assert!(d.update(&b, &k, &EGO).is_none(), "the largest blobs jump: no run");
+        let mut every = cfg.detector.clone();
+        every.track_every_blob = true;
+        let mut d = DynamicDetector::new(every);
+        assert!(d.update(&a, &k, &EGO).is_none(), "one frame is not enough");
+        let th = d.update(&b, &k, &EGO).expect("the object's second frame running fires");
+        assert!(
+            (th.centre.x - k.normalise(98.5, 60.5).x).abs() < 0.05,
+            "the object, not the false blob: {:?}",
+            th.centre
+        );
+        // The false blobs alone never chain: each is one frame's.
+        let mut d = DynamicDetector::new(d.cfg.clone());
+        assert!(d.update(&frame(0.0, 100, (90, 20)), &k, &EGO).is_none());
+        assert!(
+            d.update(&frame(0.07, 40, (10, 130)), &k, &EGO).is_none(),
+            "the object jumped 58 px, the false blob 110 px"
+        );
     }
 
     #[test]

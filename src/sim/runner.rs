@@ -655,33 +655,22 @@ fn debug_blobs(
     }
 }
 
-/// The flow's photometric residual at each pixel of `prev`, |next(x + f(x)) - prev(x)| in grey
-/// levels (bilinear in `next`); None where the flow leaves the image.
-fn photometric_residual(prev: &Frame, next: &Frame, flow: &FlowField) -> Vec<Option<f32>> {
-    let (w, h) = (flow.width, flow.height);
-    let sample = |x: f32, y: f32| -> Option<f32> {
-        if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f32 && y <= (h - 1) as f32) {
-            return None;
-        }
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
-        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-        let p = |c: usize, r: usize| f32::from(next.image[r * w + c]);
-        Some((1.0 - fy) * ((1.0 - fx) * p(x0, y0) + fx * p(x1, y0)) + fy * ((1.0 - fx) * p(x0, y1) + fx * p(x1, y1)))
-    };
-    (0..w * h)
-        .map(|i| {
-            let (x, y) = ((i % w) as f32 + flow.u[i], (i / w) as f32 + flow.v[i]);
-            sample(x, y).map(|n| (n - f32::from(prev.image[i])).abs())
-        })
-        .collect()
-}
-
 /// Debug log: the 8-connected regions of residual over 50 grey levels where sigma is over
 /// `min_sigma_px` (off the detector's border): the largest and its share of moving-object
 /// pixels, the largest with under 30 % of them (its box and mean sigma), and the largest with
-/// more (its mean sigma).
-fn debug_residual_regions(scene: &Scene, frame: &Frame, flow: &FlowField, residual: &[Option<f32>], cfg: &crate::config::DetectorConfig) {
+/// more (its mean sigma); and for each of at least `min_area_fraction` of the image an
+/// `expansion` line: its share of moving-object pixels, the flow's mean residual there, the
+/// motion `flow::refit::fit` finds (scale, shift, residual, distinctness) and the part of that
+/// shift no static point makes (`indep`, px).
+fn debug_residual_regions(
+    scene: &Scene,
+    frame: &Frame,
+    next: &Frame,
+    flow: &FlowField,
+    residual: &[Option<f32>],
+    ego: &EgoMotion,
+    cfg: &crate::config::DetectorConfig,
+) {
     let (w, h) = (flow.width, flow.height);
     let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
     let hot: Vec<bool> = (0..w * h)
@@ -693,8 +682,56 @@ fn debug_residual_regions(scene: &Scene, frame: &Frame, flow: &FlowField, residu
         .collect();
     let (mut best, mut best_dyn, mut best_static) = (0usize, 0.0f64, 0usize);
     let (mut static_bb, mut static_sigma, mut best_ball, mut ball_sigma) = ([0usize; 4], 0.0f64, 0usize, 0.0f64);
+    let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
     crate::perception::detector::for_each_region(&hot, w, h, |region| {
         let n = region.len();
+        if n >= min_px && frame.channels == 1 {
+            let m = n as f64;
+            let shift = [
+                region.iter().map(|&i| f64::from(flow.u[i])).sum::<f64>() / m,
+                region.iter().map(|&i| f64::from(flow.v[i])).sum::<f64>() / m,
+            ];
+            let net = region.iter().filter_map(|&i| residual[i]).map(f64::from).sum::<f64>() / m;
+            let nd = region.iter().filter(|&&i| {
+                let o = frame.object[i];
+                o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic
+            });
+            let share = nd.count() as f64 / m;
+            let sigma = region.iter().map(|&i| f64::from(flow.sigma(i))).sum::<f64>() / m;
+            let cy = region.iter().map(|&i| (i / w) as f64).sum::<f64>() / m;
+            let cx = region.iter().map(|&i| (i % w) as f64).sum::<f64>() / m;
+            if let Some(e) = crate::flow::refit::Images::new(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image))
+                .and_then(|im| crate::flow::refit::fit(&im, region, shift))
+            {
+                tracing::debug!(
+                    t = frame.t,
+                    n,
+                    cx,
+                    cy,
+                    share,
+                    sigma,
+                    net,
+                    scale = e.scale,
+                    tx = e.shift_px[0],
+                    ty = e.shift_px[1],
+                    fx0 = shift[0],
+                    fy0 = shift[1],
+                    residual = e.residual,
+                    unscaled = e.residual_unscaled,
+                    vz = ego.velocity_cam_m_s.z,
+                    distinct = e.distinctness,
+                    indep = {
+                        let d = ego
+                            .derotator(&frame.intrinsics, flow.dt_s)
+                            .apply(cx + 0.5, cy + 0.5, e.shift_px[0], e.shift_px[1]);
+                        let [a, b] =
+                            crate::perception::detector::independent_of(&frame.intrinsics, &ego.velocity_cam_m_s, cx + 0.5, cy + 0.5, d);
+                        a.hypot(b)
+                    },
+                    "expansion"
+                );
+            }
+        }
         let (mut nd, mut sg, mut bb) = (0usize, 0.0f64, [usize::MAX, usize::MAX, 0, 0]);
         for &i in region {
             sg += f64::from(flow.sigma(i));
@@ -738,8 +775,9 @@ fn debug_dynamic(
     ego: &EgoMotion,
     cfg: &crate::config::DetectorConfig,
 ) {
-    let residual = photometric_residual(frame, next, flow);
-    debug_residual_regions(scene, frame, flow, &residual, cfg);
+    let residual =
+        crate::flow::refit::photometric_residual(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image), flow);
+    debug_residual_regions(scene, frame, next, flow, &residual, ego, cfg);
     let mut resid = [Vec::new(), Vec::new()];
     let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
     let d = crate::perception::detector::derotated(flow, &ego.derotator(k, flow.dt_s));
