@@ -114,6 +114,13 @@ fn box5(img: Gray) -> Vec<u8> {
 /// frames as they are. None for an empty region, a pixel outside the image, or where no
 /// hypothesis keeps the region in view.
 pub fn fit(img: &Images, pixels: &[usize], shift0_px: [f64; 2]) -> Option<Expansion> {
+    fit_truncated(img, pixels, shift0_px, f32::INFINITY)
+}
+
+/// [`fit`] with each pixel's difference counted at most `truncate_at` grey levels: a region
+/// that is partly a moving object and partly what it uncovers is scored by the part that one
+/// motion explains.
+pub fn fit_truncated(img: &Images, pixels: &[usize], shift0_px: [f64; 2], truncate_at: f32) -> Option<Expansion> {
     let (w, h) = (img.prev.width, img.prev.height);
     if pixels.is_empty() || pixels.iter().any(|&i| i >= w * h) {
         return None;
@@ -140,7 +147,8 @@ pub fn fit(img: &Images, pixels: &[usize], shift0_px: [f64; 2]) -> Option<Expans
         let mut sum = 0.0f64;
         for &i in &picked {
             let (x, y) = ((i % w) as f64, (i / w) as f64);
-            sum += f64::from((bilinear(next, cx + s * (x - cx) + t[0], cy + s * (y - cy) + t[1])? - f32::from(prev.data[i])).abs());
+            let d = (bilinear(next, cx + s * (x - cx) + t[0], cy + s * (y - cy) + t[1])? - f32::from(prev.data[i])).abs();
+            sum += f64::from(d.min(truncate_at));
         }
         Some(sum / n)
     };
@@ -425,5 +433,25 @@ mod tests {
         cfg.refit_min_distinctness = 1.0;
         let stats = refit(g, g, &mut flow, &cfg);
         assert!(stats.refit >= 1, "{stats:?}");
+    }
+
+    #[test]
+    fn a_truncated_fit_scores_a_region_by_the_part_one_motion_explains() {
+        // A disc (radius 8 px) rises 6 px over a static texture; the region also holds a ring
+        // of the background around it (radius 10 px), which no motion of the disc explains.
+        let (w, h) = (80, 60);
+        let prev = scene(w, h, 40.0, 30.0, 8.0);
+        let next = scene(w, h, 40.0, 24.0, 8.0);
+        let region = disc_pixels(w, h, 40.0, 30.0, 10.0);
+        let images = Images::new(gray(w, h, &prev), gray(w, h, &next)).unwrap();
+        let plain = fit(&images, &region, [0.0, 0.0]).unwrap();
+        let cut = fit_truncated(&images, &region, [0.0, 0.0], 30.0).unwrap();
+        assert!((cut.shift_px[0]).abs() <= 0.5 && (cut.shift_px[1] + 6.0).abs() <= 0.5, "{cut:?}");
+        let ring = 1.0 - disc_pixels(w, h, 40.0, 30.0, 8.0).len() as f64 / region.len() as f64;
+        assert!(
+            cut.residual <= 30.0 * ring + 2.0,
+            "the disc fits, the ring costs at most 30 each: {cut:?}"
+        );
+        assert!(cut.residual < plain.residual, "{cut:?} against {plain:?}");
     }
 }

@@ -700,9 +700,11 @@ fn debug_residual_regions(
             let sigma = region.iter().map(|&i| f64::from(flow.sigma(i))).sum::<f64>() / m;
             let cy = region.iter().map(|&i| (i / w) as f64).sum::<f64>() / m;
             let cx = region.iter().map(|&i| (i % w) as f64).sum::<f64>() / m;
-            if let Some(e) = crate::flow::refit::Images::new(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image))
-                .and_then(|im| crate::flow::refit::fit(&im, region, shift))
-            {
+            let images = crate::flow::refit::Images::new(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image));
+            let robust = images
+                .as_ref()
+                .and_then(|im| crate::flow::refit::fit_truncated(im, region, shift, 30.0));
+            if let Some(e) = images.as_ref().and_then(|im| crate::flow::refit::fit(im, region, shift)) {
                 tracing::debug!(
                     t = frame.t,
                     n,
@@ -720,6 +722,10 @@ fn debug_residual_regions(
                     unscaled = e.residual_unscaled,
                     vz = ego.velocity_cam_m_s.z,
                     distinct = e.distinctness,
+                    robust_residual = robust.map_or(f64::NAN, |r| r.residual),
+                    robust_distinct = robust.map_or(f64::NAN, |r| r.distinctness),
+                    robust_tx = robust.map_or(f64::NAN, |r| r.shift_px[0]),
+                    robust_ty = robust.map_or(f64::NAN, |r| r.shift_px[1]),
                     indep = {
                         let d = ego
                             .derotator(&frame.intrinsics, flow.dt_s)
