@@ -456,6 +456,11 @@ pub struct NavigatorConfig {
     /// along the way the vehicle came and looks again, up to `max_retreats` times in a row.
     pub retreat_m: f64,
     pub max_retreats: u32,
+    /// An alignment cut short by remembered points, with no look again left and a remembered
+    /// point within a forward step, backs off too (counted in `max_retreats`) rather than fly
+    /// forward (false, the value for configs written before the key: forward).
+    #[serde(default)]
+    pub retreat_when_cut: bool,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -1160,6 +1165,7 @@ mod tests {
             "ignore_leaving_view",
             "track_every_blob",
             "refit_",
+            "retreat_when_cut",
             "accumulate_frames",
             "baseline_frames",
             "oracle_for",

@@ -323,11 +323,10 @@ impl Navigator {
         // of a wall): back off along the way the vehicle came and look again, rather than fly
         // forward blind; after `max_retreats` in a row, forward as before.
         let step = heading_to_ned(&Vector3::new(c.forward_speed_m_s * c.forward_duration_s, 0.0, 0.0), state.yaw());
-        let retreat = kept.is_none()
-            && self.retreats < c.max_retreats
-            && c.retreat_m > 0.0
-            && memory.reach(&state.position_ned_m, &step, c.memory_clearance_m) < 1.0;
-        self.retreats = if retreat { self.retreats + 1 } else { 0 };
+        let may_retreat =
+            self.retreats < c.max_retreats && c.retreat_m > 0.0 && memory.reach(&state.position_ned_m, &step, c.memory_clearance_m) < 1.0;
+        let mut retreat = kept.is_none() && may_retreat;
+        let back = Vector3::new(-c.retreat_m, 0.0, 0.0);
         // Keep the move inside the camera's view: a purely sideways move can run into what the
         // forward camera cannot see; some forward motion keeps its direction within
         // `align_max_bearing_deg` of the optical axis.
@@ -339,23 +338,38 @@ impl Navigator {
             d *= c.align_max_offset_m / n;
         }
         if retreat {
-            d = Vector3::new(-c.retreat_m, 0.0, 0.0);
+            d = back;
         }
-        // Stay inside the altitude band.
-        let alt = state.altitude_m() - d.z;
-        d.z -= (c.min_altitude_m - alt).max(0.0) - (alt - c.max_altitude_m).max(0.0);
         let yaw = state.yaw();
-        let reach = memory.reach(&state.position_ned_m, &heading_to_ned(&d, yaw), c.memory_clearance_m);
+        // Inside the altitude band, and how much of the move keeps clear of remembered points.
+        let fit = |mut d: Vector3<f64>| {
+            let alt = state.altitude_m() - d.z;
+            d.z -= (c.min_altitude_m - alt).max(0.0) - (alt - c.max_altitude_m).max(0.0);
+            (
+                d,
+                memory.reach(&state.position_ned_m, &heading_to_ned(&d, yaw), c.memory_clearance_m),
+            )
+        };
+        let (mut d, reach) = fit(d);
         let cut = reach < 1.0 && d.norm() * (1.0 - reach) > c.align_tolerance_m;
         if cut {
             tracing::debug!(t = now, reach, d = ?d, "alignment cut short by a remembered point");
             d *= reach;
         }
-        self.recheck = retreat
-            || (self.explore
-                && c.align_recheck_offset_m > 0.0
-                && (d.y.hypot(d.z) > c.align_recheck_offset_m || cut)
-                && self.rechecks < c.align_max_rechecks);
+        let recheck = self.explore
+            && c.align_recheck_offset_m > 0.0
+            && (d.y.hypot(d.z) > c.align_recheck_offset_m || cut)
+            && self.rechecks < c.align_max_rechecks;
+        // Cut short with no look again left and a remembered point within a forward step: the
+        // forward leg would start off the free region's axis with the wall close ahead. With
+        // `retreat_when_cut`, back off and look again instead, as when no free space is found.
+        if c.retreat_when_cut && cut && !recheck && !retreat && may_retreat {
+            retreat = true;
+            let (b, r) = fit(back);
+            d = b * r.min(1.0);
+        }
+        self.retreats = if retreat { self.retreats + 1 } else { 0 };
+        self.recheck = retreat || recheck;
         if retreat {
             tracing::debug!(t = now, retreats = self.retreats, d = ?d, "no free space: backing off");
         }
@@ -567,6 +581,56 @@ mod tests {
         for tg in &targets {
             assert!((tg[0] + cfg.retreat_m).abs() < 1e-9 && tg[1].abs() < 1e-9, "backs off: {tg:?}");
         }
+    }
+
+    #[test]
+    fn an_alignment_cut_short_by_a_wall_backs_off_with_retreat_when_cut() {
+        // Free space to the right, a wall remembered 0.5 m ahead and another 0.6 m to the right:
+        // every alignment toward the free space is cut short by the second.
+        let mut wall = PointMemory::default();
+        for i in -10..=5 {
+            wall.insert(0.0, Point3::new(0.5, 0.1 * i as f64, -1.2));
+        }
+        for i in 0..=5 {
+            wall.insert(0.0, Point3::new(0.1 * i as f64, 0.6, -1.2));
+        }
+        let run = |retreat_when_cut: bool| {
+            let mut cfg = Config::default_config().navigator;
+            cfg.retreat_when_cut = retreat_when_cut;
+            let mut nav = Navigator::new(cfg, goal(), true, 0.0);
+            let (mut t, mut targets, mut last) = (0.0, Vec::new(), None);
+            while t < 60.0 && !matches!(nav.phase(), Phase::Forward { .. }) {
+                nav.step_near(t, &state(t, 0.0), Some(&free_at(t, 0.8, 0.0)), &wall);
+                if let Phase::Align { target_ned, since, .. } = nav.phase() {
+                    if last != Some(since) {
+                        targets.push(target_ned);
+                        last = Some(since);
+                    }
+                }
+                t += 0.02;
+            }
+            (nav.phase(), targets)
+        };
+        let cfg = Config::default_config().navigator;
+        assert!(!cfg.retreat_when_cut, "off by default");
+        let (phase, targets) = run(false);
+        assert!(matches!(phase, Phase::Forward { .. }), "{phase:?}");
+        assert!(
+            targets.iter().all(|tg| tg[0] >= 0.0 && tg[1] > 0.0),
+            "aligns right, never backs: {targets:?}"
+        );
+        let (phase, with) = run(true);
+        assert!(matches!(phase, Phase::Forward { .. }), "flies on in the end: {phase:?}");
+        let backs = with
+            .iter()
+            .filter(|tg| (tg[0] + cfg.retreat_m).abs() < 1e-9 && tg[1].abs() < 1e-9)
+            .count();
+        assert_eq!(backs as u32, cfg.max_retreats, "{with:?}");
+        assert_eq!(
+            with.len(),
+            targets.len() + backs,
+            "each back-off comes in place of a forward leg: {with:?} against {targets:?}"
+        );
     }
 
     #[test]
