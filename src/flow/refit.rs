@@ -14,15 +14,13 @@
 use super::{FlowError, FlowEstimator, FlowField, FramePair, Gray};
 use crate::config::FlowConfig;
 
-/// The best scale and shift for one region, and how well they and a shift alone explain it.
+/// The best scale and shift for one region, and how well they explain it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Expansion {
     pub scale: f64,
     pub shift_px: [f64; 2],
     /// Mean absolute grey-level difference of the region's pixels at the best scale and shift.
     pub residual: f64,
-    /// ... at the best shift without scaling (`scale` 1).
-    pub residual_unscaled: f64,
     /// How much better the best coarse hypothesis is than the best one shifted 3 px or more
     /// from it: that one's residual over the best's (on the smoothed frames, plus one grey
     /// level each). Near 1 where the region's texture repeats and either shift fits.
@@ -77,15 +75,19 @@ impl<'a> Images<'a> {
     /// None for images of different sizes, of fewer than 2 x 2 pixels, or whose data are not
     /// as long as their size says.
     pub fn new(prev: Gray<'a>, next: Gray<'a>) -> Option<Self> {
-        let (w, h) = (prev.width, prev.height);
-        let ok = w >= 2 && h >= 2 && prev.data.len() == w * h && (next.width, next.height) == (w, h) && next.data.len() == w * h;
-        ok.then(|| Self {
+        usable(prev, next, prev.width, prev.height).then(|| Self {
             prev,
             next,
             prev_smooth: box5(prev),
             next_smooth: box5(next),
         })
     }
+}
+
+/// Whether `prev` and `next` are both `w` x `h` (at least 2 x 2) with as many bytes as that.
+fn usable(prev: Gray, next: Gray, w: usize, h: usize) -> bool {
+    let fits = |g: Gray| (g.width, g.height) == (w, h) && g.data.len() == w * h;
+    w >= 2 && h >= 2 && fits(prev) && fits(next)
 }
 
 /// `img` through a 5 x 5 box filter (clamped at the edges).
@@ -114,13 +116,23 @@ fn box5(img: Gray) -> Vec<u8> {
 /// frames as they are. None for an empty region, a pixel outside the image, or where no
 /// hypothesis keeps the region in view.
 pub fn fit(img: &Images, pixels: &[usize], shift0_px: [f64; 2]) -> Option<Expansion> {
-    fit_truncated(img, pixels, shift0_px, f32::INFINITY)
+    search_region(img, pixels, shift0_px, f32::INFINITY, true)
 }
 
 /// [`fit`] with each pixel's difference counted at most `truncate_at` grey levels: a region
 /// that is partly a moving object and partly what it uncovers is scored by the part that one
 /// motion explains.
 pub fn fit_truncated(img: &Images, pixels: &[usize], shift0_px: [f64; 2], truncate_at: f32) -> Option<Expansion> {
+    search_region(img, pixels, shift0_px, truncate_at, true)
+}
+
+/// The residual [`fit`] leaves with the scale held at 1 (the best shift alone).
+pub fn shift_residual(img: &Images, pixels: &[usize], shift0_px: [f64; 2]) -> Option<f64> {
+    search_region(img, pixels, shift0_px, f32::INFINITY, false).map(|e| e.residual)
+}
+
+/// The search behind [`fit`]: scales as described at `MIN_SCALE` (`scaled`), or 1 only.
+fn search_region(img: &Images, pixels: &[usize], shift0_px: [f64; 2], truncate_at: f32, scaled: bool) -> Option<Expansion> {
     let (w, h) = (img.prev.width, img.prev.height);
     if pixels.is_empty() || pixels.iter().any(|&i| i >= w * h) {
         return None;
@@ -170,7 +182,11 @@ pub fn fit_truncated(img: &Images, pixels: &[usize], shift0_px: [f64; 2], trunca
     let lowest = |hyps: &[(f64, [f64; 2], f64)]| hyps.iter().copied().min_by(|a, b| a.2.total_cmp(&b.2));
     let search = |pair, scales: &[f64], centre, half, step| lowest(&all(pair, scales, centre, half, step));
     let start = [shift0_px[0].round(), shift0_px[1].round()];
-    let coarse: Vec<f64> = (0..=SCALE_STEPS).map(|k| MIN_SCALE + f64::from(k) * SCALE_STEP).collect();
+    let coarse: Vec<f64> = if scaled {
+        (0..=SCALE_STEPS).map(|k| MIN_SCALE + f64::from(k) * SCALE_STEP).collect()
+    } else {
+        vec![1.0]
+    };
     let sharp = (img.prev, img.next);
     let hyps = all(smooth, &coarse, start, SHIFT_PX, 2.0);
     let (s0, t0, e0) = lowest(&hyps)?;
@@ -180,14 +196,16 @@ pub fn fit_truncated(img: &Images, pixels: &[usize], shift0_px: [f64; 2], trunca
         .filter(|h| (h.1[0] - t0[0]).abs().max((h.1[1] - t0[1]).abs()) >= 3.0)
         .collect();
     let distinctness = lowest(&apart).map_or(f64::INFINITY, |h| (h.2 + 1.0) / (e0 + 1.0));
-    let fine: Vec<f64> = (-2..=2).map(|k| s0 + f64::from(k) * SCALE_STEP / 4.0).collect();
+    let fine: Vec<f64> = if scaled {
+        (-2..=2).map(|k| s0 + f64::from(k) * SCALE_STEP / 4.0).collect()
+    } else {
+        vec![1.0]
+    };
     let (scale, shift_px, residual) = search(sharp, &fine, t0, 2.0, 0.5)?;
-    let unscaled = search(smooth, &[1.0], start, SHIFT_PX, 2.0).and_then(|(_, t, _)| search(sharp, &[1.0], t, 2.0, 0.5));
     Some(Expansion {
         scale,
         shift_px,
         residual,
-        residual_unscaled: unscaled.map_or(f64::INFINITY, |u| u.2),
         distinctness,
     })
 }
@@ -210,9 +228,9 @@ pub struct RefitStats {
 /// `refit_min_distinctness` times better than any shift 3 px away. Sigma is left as it was.
 pub fn refit(prev: Gray, next: Gray, flow: &mut FlowField, cfg: &FlowConfig) -> RefitStats {
     let (w, h) = (flow.width, flow.height);
-    let Some(images) = Images::new(prev, next).filter(|_| (prev.width, prev.height) == (w, h)) else {
+    if !usable(prev, next, w, h) {
         return RefitStats::default();
-    };
+    }
     let residual = photometric_residual(prev, next, flow);
     let hot: Vec<bool> = (0..w * h)
         .map(|i| flow.sigma(i) > cfg.refit_min_sigma_px as f32 && residual[i].is_some_and(|e| f64::from(e) > cfg.refit_min_residual))
@@ -228,6 +246,10 @@ pub fn refit(prev: Gray, next: Gray, flow: &mut FlowField, cfg: &FlowConfig) -> 
     let mut stats = RefitStats {
         regions: regions.len(),
         ..RefitStats::default()
+    };
+    // The smoothed frames only where there is something to refit (most frames have nothing).
+    let Some(images) = (!regions.is_empty()).then(|| Images::new(prev, next)).flatten() else {
+        return stats;
     };
     for region in regions.iter().take(cfg.refit_max_regions) {
         let m = region.len() as f64;
@@ -327,14 +349,18 @@ mod tests {
         let pixels = disc_pixels(w, h, 40.0, 30.0, 10.0);
         // 15 % larger in the next frame, in place.
         let grown = scene(w, h, 40.0, 30.0, 11.5);
-        let e = fit(&Images::new(gray(w, h, &prev), gray(w, h, &grown)).unwrap(), &pixels, [0.0, 0.0]).unwrap();
+        let images = Images::new(gray(w, h, &prev), gray(w, h, &grown)).unwrap();
+        let e = fit(&images, &pixels, [0.0, 0.0]).unwrap();
+        let unscaled = shift_residual(&images, &pixels, [0.0, 0.0]).unwrap();
         assert!((e.scale - 1.15).abs() <= 0.026, "{e:?}");
-        assert!(e.residual < 0.5 * e.residual_unscaled, "a shift alone does not explain it: {e:?}");
+        assert!(e.residual < 0.5 * unscaled, "a shift alone does not explain it: {e:?}, {unscaled}");
         // The same size, 5 px to the right and 3 up, searched from no motion: a shift explains it.
         let moved = scene(w, h, 45.0, 27.0, 10.0);
-        let e = fit(&Images::new(gray(w, h, &prev), gray(w, h, &moved)).unwrap(), &pixels, [0.0, 0.0]).unwrap();
+        let images = Images::new(gray(w, h, &prev), gray(w, h, &moved)).unwrap();
+        let e = fit(&images, &pixels, [0.0, 0.0]).unwrap();
+        let unscaled = shift_residual(&images, &pixels, [0.0, 0.0]).unwrap();
         assert!((e.scale - 1.0).abs() <= 0.026 && e.shift_px == [5.0, -3.0], "{e:?}");
-        assert!(e.residual < 1.0 && e.residual_unscaled < 1.0, "{e:?}");
+        assert!(e.residual < 1.0 && unscaled < 1.0, "{e:?}, {unscaled}");
     }
 
     #[test]

@@ -354,11 +354,6 @@ impl DynamicDetector {
         self.update_all(all, flow.t)
     }
 
-    /// Same, from an already-computed candidate (for tests and replay).
-    pub fn update_with(&mut self, cand: Option<Candidate>, t: f64) -> Option<Threat> {
-        self.update_all(cand.into_iter().collect(), t)
-    }
-
     /// Same, from one frame's candidates, largest first: each continues the longest run of the
     /// last frame's within `max_jump_norm`; the threat is the largest whose run is long enough.
     pub fn update_all(&mut self, cands: Vec<Candidate>, t: f64) -> Option<Threat> {

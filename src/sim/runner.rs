@@ -655,6 +655,58 @@ fn debug_blobs(
     }
 }
 
+/// Debug log for [`debug_residual_regions`]: the `expansion` line of one region.
+#[allow(clippy::too_many_arguments)]
+fn debug_expansion(
+    frame: &Frame,
+    flow: &FlowField,
+    residual: &[Option<f32>],
+    ego: &EgoMotion,
+    images: &crate::flow::refit::Images,
+    region: &[usize],
+    share: f64,
+    sigma: f64,
+) {
+    let (w, m) = (flow.width, region.len() as f64);
+    let mean = |f: &dyn Fn(usize) -> f64| region.iter().map(|&i| f(i)).sum::<f64>() / m;
+    let shift = [mean(&|i| f64::from(flow.u[i])), mean(&|i| f64::from(flow.v[i]))];
+    let net = region.iter().filter_map(|&i| residual[i]).map(f64::from).sum::<f64>() / m;
+    let (cx, cy) = (mean(&|i| (i % w) as f64), mean(&|i| (i / w) as f64));
+    let Some(e) = crate::flow::refit::fit(images, region, shift) else {
+        return;
+    };
+    let robust = crate::flow::refit::fit_truncated(images, region, shift, 30.0);
+    let unscaled = crate::flow::refit::shift_residual(images, region, shift);
+    let d = ego
+        .derotator(&frame.intrinsics, flow.dt_s)
+        .apply(cx + 0.5, cy + 0.5, e.shift_px[0], e.shift_px[1]);
+    let [a, b] = crate::perception::detector::independent_of(&frame.intrinsics, &ego.velocity_cam_m_s, cx + 0.5, cy + 0.5, d);
+    tracing::debug!(
+        t = frame.t,
+        n = region.len(),
+        cx,
+        cy,
+        share,
+        sigma,
+        net,
+        scale = e.scale,
+        tx = e.shift_px[0],
+        ty = e.shift_px[1],
+        fx0 = shift[0],
+        fy0 = shift[1],
+        residual = e.residual,
+        unscaled = unscaled.unwrap_or(f64::INFINITY),
+        vz = ego.velocity_cam_m_s.z,
+        distinct = e.distinctness,
+        robust_residual = robust.map_or(f64::NAN, |r| r.residual),
+        robust_distinct = robust.map_or(f64::NAN, |r| r.distinctness),
+        robust_tx = robust.map_or(f64::NAN, |r| r.shift_px[0]),
+        robust_ty = robust.map_or(f64::NAN, |r| r.shift_px[1]),
+        indep = a.hypot(b),
+        "expansion"
+    );
+}
+
 /// Debug log: the 8-connected regions of residual over 50 grey levels where sigma is over
 /// `min_sigma_px` (off the detector's border): the largest and its share of moving-object
 /// pixels, the largest with under 30 % of them (its box and mean sigma), and the largest with
@@ -683,61 +735,11 @@ fn debug_residual_regions(
     let (mut best, mut best_dyn, mut best_static) = (0usize, 0.0f64, 0usize);
     let (mut static_bb, mut static_sigma, mut best_ball, mut ball_sigma) = ([0usize; 4], 0.0f64, 0usize, 0.0f64);
     let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
+    let images = (frame.channels == 1)
+        .then(|| crate::flow::refit::Images::new(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image)))
+        .flatten();
     crate::perception::detector::for_each_region(&hot, w, h, |region| {
         let n = region.len();
-        if n >= min_px && frame.channels == 1 {
-            let m = n as f64;
-            let shift = [
-                region.iter().map(|&i| f64::from(flow.u[i])).sum::<f64>() / m,
-                region.iter().map(|&i| f64::from(flow.v[i])).sum::<f64>() / m,
-            ];
-            let net = region.iter().filter_map(|&i| residual[i]).map(f64::from).sum::<f64>() / m;
-            let nd = region.iter().filter(|&&i| {
-                let o = frame.object[i];
-                o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic
-            });
-            let share = nd.count() as f64 / m;
-            let sigma = region.iter().map(|&i| f64::from(flow.sigma(i))).sum::<f64>() / m;
-            let cy = region.iter().map(|&i| (i / w) as f64).sum::<f64>() / m;
-            let cx = region.iter().map(|&i| (i % w) as f64).sum::<f64>() / m;
-            let images = crate::flow::refit::Images::new(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image));
-            let robust = images
-                .as_ref()
-                .and_then(|im| crate::flow::refit::fit_truncated(im, region, shift, 30.0));
-            if let Some(e) = images.as_ref().and_then(|im| crate::flow::refit::fit(im, region, shift)) {
-                tracing::debug!(
-                    t = frame.t,
-                    n,
-                    cx,
-                    cy,
-                    share,
-                    sigma,
-                    net,
-                    scale = e.scale,
-                    tx = e.shift_px[0],
-                    ty = e.shift_px[1],
-                    fx0 = shift[0],
-                    fy0 = shift[1],
-                    residual = e.residual,
-                    unscaled = e.residual_unscaled,
-                    vz = ego.velocity_cam_m_s.z,
-                    distinct = e.distinctness,
-                    robust_residual = robust.map_or(f64::NAN, |r| r.residual),
-                    robust_distinct = robust.map_or(f64::NAN, |r| r.distinctness),
-                    robust_tx = robust.map_or(f64::NAN, |r| r.shift_px[0]),
-                    robust_ty = robust.map_or(f64::NAN, |r| r.shift_px[1]),
-                    indep = {
-                        let d = ego
-                            .derotator(&frame.intrinsics, flow.dt_s)
-                            .apply(cx + 0.5, cy + 0.5, e.shift_px[0], e.shift_px[1]);
-                        let [a, b] =
-                            crate::perception::detector::independent_of(&frame.intrinsics, &ego.velocity_cam_m_s, cx + 0.5, cy + 0.5, d);
-                        a.hypot(b)
-                    },
-                    "expansion"
-                );
-            }
-        }
         let (mut nd, mut sg, mut bb) = (0usize, 0.0f64, [usize::MAX, usize::MAX, 0, 0]);
         for &i in region {
             sg += f64::from(flow.sigma(i));
@@ -746,6 +748,9 @@ fn debug_residual_regions(
             nd += usize::from(o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic);
         }
         let share = nd as f64 / n as f64;
+        if let Some(im) = images.as_ref().filter(|_| n >= min_px) {
+            debug_expansion(frame, flow, residual, ego, im, region, share, sg / n as f64);
+        }
         if n > best {
             (best, best_dyn) = (n, share);
         }
