@@ -265,6 +265,19 @@ pub struct DetectorConfig {
     /// frames-running count.
     #[serde(default)]
     pub track_every_blob: bool,
+    /// Flow along the static epipolar direction counts as motion too where no static point at
+    /// this depth or farther makes it (0, the value for configs written before the key: off,
+    /// only flow across that direction counts): toward the focus of expansion, or faster
+    /// outward than a point this near (`perception::detector::beyond_static`).
+    #[serde(default)]
+    pub min_static_depth_m: f64,
+    /// Where the two frames are at hand (the simulator), a blob counts only where the nearest
+    /// static flow explains the images at least this many times worse than the flow does
+    /// (`perception::detector::static_rejection`; 0, the value for configs written before the
+    /// key: off): estimated flow on a textureless near wall is a guess that any static flow
+    /// fits as well.
+    #[serde(default)]
+    pub min_static_rejection: f64,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -319,6 +332,8 @@ flow_source_keys! {
         measured_relative_error: f64,
         ignore_leaving_view: bool,
         track_every_blob: bool,
+        min_static_depth_m: f64,
+        min_static_rejection: f64,
     }
 }
 
@@ -830,6 +845,8 @@ impl Config {
                 pos(concat!($p, ".max_jump_norm"), d.max_jump_norm)?;
                 range(concat!($p, ".relative_error"), d.relative_error, 0.0, 10.0)?;
                 range(concat!($p, ".measured_relative_error"), d.measured_relative_error, 0.0, 10.0)?;
+                range(concat!($p, ".min_static_depth_m"), d.min_static_depth_m, 0.0, 100.0)?;
+                range(concat!($p, ".min_static_rejection"), d.min_static_rejection, 0.0, 1000.0)?;
             }};
         }
         detector_keys!(d, "detector");
@@ -1164,6 +1181,8 @@ mod tests {
             "measured_relative_error",
             "ignore_leaving_view",
             "track_every_blob",
+            "min_static_depth_m",
+            "min_static_rejection",
             "refit_",
             "retreat_when_cut",
             "accumulate_frames",
@@ -1185,6 +1204,7 @@ mod tests {
         assert_eq!((o.detector.relative_error, o.free_space.accumulate_frames), (0.0, 1));
         assert_eq!(o.detector.measured_relative_error, 0.0);
         assert!(!o.detector.ignore_leaving_view && !o.detector.track_every_blob);
+        assert_eq!((o.detector.min_static_depth_m, o.detector.min_static_rejection), (0.0, 0.0));
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);
         assert_eq!(o.free_space.baseline_frames, 1);
         assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow);

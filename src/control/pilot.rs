@@ -9,7 +9,7 @@ use super::supervisor::{Decision, Supervisor};
 use super::{Geofence, Goal, VehicleState};
 use crate::baseline::DepthPlanner;
 use crate::config::{Config, FreeSpaceConfig, MemoryConfig, PerceptionPart};
-use crate::flow::FlowField;
+use crate::flow::{FlowField, Gray};
 use crate::geometry::Intrinsics;
 use crate::perception::detector::{DynamicDetector, Threat};
 use crate::perception::free_space::{self, FreeSpace};
@@ -34,6 +34,17 @@ pub struct Percept {
     /// recorded flight's flow inputs give them again.
     #[serde(skip)]
     pub near: NearPoints,
+}
+
+/// What a frame's perception may get beside its flow field.
+#[derive(Clone, Copy, Default)]
+pub struct Beside<'a> {
+    /// Flow from a frame `free_space.baseline_frames` back to this one, with the camera's
+    /// motion over that span: free space is found in it.
+    pub long: Option<(&'a FlowField, &'a EgoMotion)>,
+    /// The two frames the flow runs between, for the detector where its
+    /// `min_static_rejection` asks for them.
+    pub images: Option<(Gray<'a>, Gray<'a>)>,
 }
 
 /// What decides the non-reflex motion.
@@ -170,29 +181,22 @@ impl Pilot {
     /// Perception on one flow field: the detector (which needs every field, two running) and
     /// free space. `ego` is the camera motion over the interval the flow spans.
     pub fn perceive(&mut self, flow: &FlowField, intrinsics: &Intrinsics, ego: &EgoMotion) -> Percept {
-        self.perceive_from([flow, flow, flow], None, intrinsics, ego)
+        self.perceive_from([flow, flow, flow], Beside::default(), intrinsics, ego)
     }
 
-    /// [`Pilot::perceive`] with free space found in `long`: flow from a frame
-    /// `free_space.baseline_frames` back to this one, with the camera's motion over that span.
-    pub fn perceive_long(
-        &mut self,
-        flow: &FlowField,
-        long: Option<(&FlowField, &EgoMotion)>,
-        intrinsics: &Intrinsics,
-        ego: &EgoMotion,
-    ) -> Percept {
-        self.perceive_from([flow, flow, flow], long, intrinsics, ego)
+    /// [`Pilot::perceive`] with what is at hand beside the flow ([`Beside`]).
+    pub fn perceive_with(&mut self, flow: &FlowField, beside: Beside, intrinsics: &Intrinsics, ego: &EgoMotion) -> Percept {
+        self.perceive_from([flow, flow, flow], beside, intrinsics, ego)
     }
 
-    /// [`Pilot::perceive_long`] with the parts in `oracle_for` fed `truth` instead of `flow`
+    /// [`Pilot::perceive_with`] with the parts in `oracle_for` fed `truth` instead of `flow`
     /// (the simulator's ablation, `sim.oracle_for`; the caller picks `long` the same way).
     pub fn perceive_ablated(
         &mut self,
         flow: &FlowField,
         truth: &FlowField,
         oracle_for: &[PerceptionPart],
-        long: Option<(&FlowField, &EgoMotion)>,
+        beside: Beside,
         intrinsics: &Intrinsics,
         ego: &EgoMotion,
     ) -> Percept {
@@ -202,19 +206,19 @@ impl Pilot {
             pick(PerceptionPart::FreeSpace),
             pick(PerceptionPart::Memory),
         ];
-        self.perceive_from(parts, long, intrinsics, ego)
+        self.perceive_from(parts, beside, intrinsics, ego)
     }
 
     /// Percept from the flow each part gets: detector, free space, memory; free space from
-    /// `long` where given.
+    /// `long` where given; the detector's images where given.
     fn perceive_from(
         &mut self,
         [for_detector, for_free, flow]: [&FlowField; 3],
-        long: Option<(&FlowField, &EgoMotion)>,
+        Beside { long, images }: Beside,
         intrinsics: &Intrinsics,
         ego: &EgoMotion,
     ) -> Percept {
-        let threat = self.detector.update(for_detector, intrinsics, ego);
+        let threat = self.detector.update_seen(for_detector, images, intrinsics, ego);
         // One frame: its own flow, derotated inside (the sum of one frame rounds the derotated
         // flow to f32 first).
         let summed_free = (long.is_none() && self.free_cfg.accumulate_frames > 1)
@@ -542,7 +546,9 @@ mod tests {
             (0..2)
                 .filter(|&i| {
                     let t = 0.05 * (i + 1) as f64;
-                    p.perceive_ablated(&quiet(t), &blob(t), parts, None, &k, &ego).threat.is_some()
+                    p.perceive_ablated(&quiet(t), &blob(t), parts, Beside::default(), &k, &ego)
+                        .threat
+                        .is_some()
                 })
                 .count()
         };
@@ -553,12 +559,12 @@ mod tests {
         let mut p = pilot();
         let truth_wall = FlowField::uniform(160, 120, 0.05, 0.05, (-8.0, 0.0), 0.1);
         let free_est = p
-            .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::Detector], None, &k, &ego)
+            .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::Detector], Beside::default(), &k, &ego)
             .free;
         assert!(free_est.is_some_and(|f| f.area_fraction > 0.9));
         let mut p = pilot();
         let free_true = p
-            .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::FreeSpace], None, &k, &ego)
+            .perceive_ablated(&quiet(0.05), &truth_wall, &[PerceptionPart::FreeSpace], Beside::default(), &k, &ego)
             .free;
         assert!(free_true.is_none(), "a near wall everywhere: {free_true:?}");
     }

@@ -65,8 +65,8 @@ pub fn photometric_residual(prev: Gray, next: Gray, flow: &FlowField) -> Vec<Opt
 /// Two frames as [`fit`] searches them: as they are, and smoothed (a 5 x 5 box), where the
 /// coarse search runs so that a hypothesis a pixel off still scores near the right one.
 pub struct Images<'a> {
-    prev: Gray<'a>,
-    next: Gray<'a>,
+    pub prev: Gray<'a>,
+    pub next: Gray<'a>,
     prev_smooth: Vec<u8>,
     next_smooth: Vec<u8>,
 }

@@ -10,7 +10,8 @@
 
 use super::{Derotator, EgoMotion};
 use crate::config::DetectorConfig;
-use crate::flow::FlowField;
+use crate::flow::refit::{bilinear, fit_truncated, Images};
+use crate::flow::{FlowField, Gray};
 use crate::geometry::Intrinsics;
 use nalgebra::Vector2;
 
@@ -44,6 +45,9 @@ pub struct Candidate {
     pub mean_sigma_px: f64,
     /// Mean length of the unexplained flow, pixels.
     pub mean_independent_px: f64,
+    /// How much worse the nearest static flow explains the images over the blob than the flow
+    /// does ([`static_rejection`]); None where the images were not given.
+    pub static_rejection: Option<f64>,
 }
 
 /// The flow at pixel `i` that the static scene cannot explain, pixels: gyro rotation removed,
@@ -72,6 +76,30 @@ pub(crate) fn independent_of(k: &Intrinsics, vc: &nalgebra::Vector3<f64>, c: f64
     }
     let along = (u * ex + v * ey) / el2;
     [u - along * ex, v - along * ey]
+}
+
+/// The part of the derotated flow `[u, v]` at pixel centre `(c, r)` that no static point at
+/// depth `min_depth_m` or more could make over the interval's translation `tr` (camera frame,
+/// m): its distance from the segment of the flows such points make, f (x T_z - T_xy) / (Z - T_z)
+/// for Z from `min_depth_m` out to infinity. Beside the flow across the static epipolar
+/// direction ([`independent_of`]) it keeps flow along that direction toward the focus of
+/// expansion (no static point makes it) and beyond what the nearest static point can make: a
+/// small fast object near the focus of expansion, moving outward as only a point a few
+/// centimetres away could.
+#[inline]
+pub(crate) fn beyond_static(k: &Intrinsics, tr: &nalgebra::Vector3<f64>, min_depth_m: f64, c: f64, r: f64, [u, v]: [f64; 2]) -> [f64; 2] {
+    let n = k.normalise(c, r);
+    let (ex, ey) = (k.fx * (n.x * tr.z - tr.x), k.fy * (n.y * tr.z - tr.y));
+    let el2 = ex * ex + ey * ey;
+    if el2 < 1e-12 {
+        return [u, v];
+    }
+    // rho = 1 / (Z - T_z) runs from 0 (Z infinite) to 1 / (min_depth - T_z); with the camera
+    // closing faster than that depth in one interval there is no upper bound.
+    let gap = min_depth_m - tr.z;
+    let rho_max = if gap > 1e-9 { 1.0 / gap } else { f64::INFINITY };
+    let rho = ((u * ex + v * ey) / el2).clamp(0.0, rho_max);
+    [u - rho * ex, v - rho * ey]
 }
 
 /// Every pixel's flow with the interval's rotation removed, pixels.
@@ -192,16 +220,161 @@ fn dilate(mask: &[bool], w: usize, h: usize, radius: usize) -> Vec<bool> {
 }
 
 /// The connected blobs of moving-object pixels in one flow field, largest first: flow across
-/// the static epipolar direction over `min_flow_rad_s` where the flow is uncertain, looming
+/// the static epipolar direction (with `min_static_depth_m`, flow no static point that near or
+/// farther makes: [`beyond_static`]) over `min_flow_rad_s` where the flow is uncertain, looming
 /// pixels ([`looming`]) and the uncertain rim around those; blobs covering less than
 /// `min_area_fraction` of the image are left out.
 pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Vec<Candidate> {
+    blobs_seen(flow, None, k, ego, cfg)
+}
+
+/// Pixels whose grey level changes less than this per pixel (half the central difference, the
+/// larger of x and y) tell nothing of how they moved: within a textureless surface any
+/// displacement fits.
+const MIN_GRADIENT: f32 = 8.0;
+
+/// Grey-level differences count at most this much in [`static_rejection`]: a blob's rim is
+/// partly what the object uncovers, which no motion of the blob explains.
+const REJECTION_TRUNCATE: f32 = 30.0;
+
+/// Inverse depths [`static_rejection`] tries, from 0 (infinitely far) to that of the nearest
+/// static point.
+const REJECTION_DEPTHS: u32 = 64;
+
+/// How far (px, both ways, in steps of half a pixel) [`static_rejection`] lets a static
+/// surface's flow miss: the error of the camera's motion from telemetry (0.4 to 0.6 px seen on
+/// a turning camera's 6 px of rotational flow).
+const REJECTION_SLACK_PX: f64 = 1.0;
+
+/// Without `min_static_depth_m`, the nearest static point [`static_rejection`] allows, m.
+const NEAREST_STATIC_M: f64 = 0.1;
+
+/// How much worse any static surface explains the images over the textured ones of `pixels`
+/// (a grey-level gradient of [`MIN_GRADIENT`] or more) than the best single motion of them
+/// does. The static side: each pixel displaced as a static point at one depth would be (the
+/// flow's rotation, `flow` less its derotation `d`, plus the translation's flow at that depth;
+/// depths from `nearest_m` out to infinity; each within [`REJECTION_SLACK_PX`]), the best
+/// one's mean residual (differences capped at [`REJECTION_TRUNCATE`]); the moving side: the scale and shift
+/// [`crate::flow::refit::fit_truncated`] finds near the flow's mean; each plus one, the static
+/// over the moving. Well over 1 where the pixels moved together as no static surface could (a
+/// moving object's texture and rim); near 1 where a static surface fits them as well (a wall
+/// whose estimated flow is off, a repeating texture the flow matched a period off). None where
+/// no textured pixel is in the blob or no motion keeps it in view: a textureless surface, whose
+/// estimated flow is a guess.
+#[allow(clippy::too_many_arguments)]
+pub fn static_rejection(
+    images: &Images,
+    flow: &FlowField,
+    d: &[[f64; 2]],
+    k: &Intrinsics,
+    tr: &nalgebra::Vector3<f64>,
+    nearest_m: f64,
+    pixels: &[usize],
+) -> Option<f64> {
     let (w, h) = (flow.width, flow.height);
+    let (prev, next) = (images.prev, images.next);
+    let g = |j: usize| f32::from(prev.data[j]);
+    let textured: Vec<usize> = pixels
+        .iter()
+        .copied()
+        .filter(|&i| {
+            let (c, r) = (i % w, i / w);
+            let gx = if c > 0 && c + 1 < w {
+                (g(i + 1) - g(i - 1)).abs() / 2.0
+            } else {
+                0.0
+            };
+            let gy = if r > 0 && r + 1 < h {
+                (g(i + w) - g(i - w)).abs() / 2.0
+            } else {
+                0.0
+            };
+            gx.max(gy) >= MIN_GRADIENT
+        })
+        .collect();
+    if textured.is_empty() {
+        return None;
+    }
+    let m = textured.len() as f64;
+    let mean_flow = |c: &[f32]| textured.iter().map(|&i| f64::from(c[i])).sum::<f64>() / m;
+    let moved = fit_truncated(images, &textured, [mean_flow(&flow.u), mean_flow(&flow.v)], REJECTION_TRUNCATE)?;
+    // Each sampled pixel: where it is, its grey level, its rotation's flow, its translation's
+    // flow per unit inverse depth.
+    struct Sample {
+        x: f64,
+        y: f64,
+        grey: f32,
+        rot: [f64; 2],
+        e: [f64; 2],
+    }
+    let picked: Vec<Sample> = textured
+        .iter()
+        .step_by(textured.len().div_ceil(200))
+        .map(|&i| {
+            let (x, y) = ((i % w) as f64, (i / w) as f64);
+            let n = k.normalise(x + 0.5, y + 0.5);
+            let e = [k.fx * (n.x * tr.z - tr.x), k.fy * (n.y * tr.z - tr.y)];
+            Sample {
+                x,
+                y,
+                grey: g(i),
+                rot: [f64::from(flow.u[i]) - d[i][0], f64::from(flow.v[i]) - d[i][1]],
+                e,
+            }
+        })
+        .collect();
+    let gap = nearest_m - tr.z;
+    let rho_max = if gap > 1e-9 { 1.0 / gap } else { 1.0 / nearest_m };
+    // The camera's motion from telemetry is not exact: each depth's flow is tried shifted by
+    // up to REJECTION_SLACK_PX either way too.
+    let k_slack = (REJECTION_SLACK_PX / 0.5).round() as i32;
+    let slack: Vec<[f64; 2]> = (-k_slack..=k_slack)
+        .flat_map(|a| (-k_slack..=k_slack).map(move |b| [0.5 * f64::from(a), 0.5 * f64::from(b)]))
+        .collect();
+    let best_static = (0..=REJECTION_DEPTHS)
+        .flat_map(|j| slack.iter().map(move |o| (j, *o)))
+        .filter_map(|(j, o)| {
+            let rho = rho_max * f64::from(j) / f64::from(REJECTION_DEPTHS);
+            let (mut n, mut sum) = (0usize, 0.0f64);
+            for p in &picked {
+                if let Some(q) = bilinear(next, p.x + p.rot[0] + rho * p.e[0] + o[0], p.y + p.rot[1] + rho * p.e[1] + o[1]) {
+                    n += 1;
+                    sum += f64::from((q - p.grey).abs().min(REJECTION_TRUNCATE));
+                }
+            }
+            (2 * n >= picked.len()).then(|| sum / n as f64)
+        })
+        .min_by(f64::total_cmp)?;
+    Some((best_static + 1.0) / (moved.residual + 1.0))
+}
+
+/// [`blobs`] with each blob's [`static_rejection`] where the two frames the flow runs between
+/// are given, and where `min_static_rejection` is over 0 too only the blobs whose
+/// [`static_rejection`] is at least that (it is none where no pixel of the blob is textured:
+/// those are left out).
+pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Vec<Candidate> {
+    let (w, h) = (flow.width, flow.height);
+    let images = images.filter(|(a, b)| [a, b].iter().all(|g| g.width == w && g.height == h && g.data.len() == w * h));
+    // The smoothed frames the motion search needs, built once, at the first blob.
+    let searched: std::cell::OnceCell<Option<Images>> = std::cell::OnceCell::new();
+    let nearest = if cfg.min_static_depth_m > 0.0 {
+        cfg.min_static_depth_m
+    } else {
+        NEAREST_STATIC_M
+    };
     let thresh_px = cfg.min_flow_rad_s * k.fx * flow.dt_s;
     let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
     let d = derotated(flow, &ego.derotator(k, flow.dt_s));
+    let tr = ego.velocity_cam_m_s * flow.dt_s;
     let indep: Vec<[f64; 2]> = (0..w * h)
-        .map(|i| independent_of(k, &ego.velocity_cam_m_s, (i % w) as f64 + 0.5, (i / w) as f64 + 0.5, d[i]))
+        .map(|i| {
+            let (c, r) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+            if cfg.min_static_depth_m > 0.0 {
+                beyond_static(k, &tr, cfg.min_static_depth_m, c, r, d[i])
+            } else {
+                independent_of(k, &ego.velocity_cam_m_s, c, r, d[i])
+            }
+        })
         .collect();
     let thresh2 = thresh_px * thresh_px;
     let rel2 = cfg.relative_error * cfg.relative_error;
@@ -257,6 +430,12 @@ pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorCo
         if n < min_px {
             return;
         }
+        let rejection = images
+            .and_then(|(a, b)| searched.get_or_init(|| Images::new(a, b)).as_ref())
+            .and_then(|im| static_rejection(im, flow, &d, k, &tr, nearest, region));
+        if cfg.min_static_rejection > 0.0 && images.is_some() && rejection.is_none_or(|r| r < cfg.min_static_rejection) {
+            return;
+        }
         let nf = n as f64;
         out.push(Candidate {
             centre: k.normalise(sx / nf, sy / nf),
@@ -268,6 +447,7 @@ pub fn blobs(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorCo
             coherence: (su.hypot(sv) / sm.max(1e-12)).min(1.0),
             mean_sigma_px: ss / nf,
             mean_independent_px: sm / nf,
+            static_rejection: rejection,
         });
     });
     out.sort_by(|a, b| b.area_fraction.total_cmp(&a.area_fraction));
@@ -344,7 +524,15 @@ impl DynamicDetector {
 
     /// Feed the flow of one frame pair; a threat once a candidate has persisted.
     pub fn update(&mut self, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion) -> Option<Threat> {
-        let mut all = blobs(flow, k, ego, &self.cfg);
+        self.update_seen(flow, None, k, ego)
+    }
+
+    /// [`DynamicDetector::update`] with the two frames the flow runs between, where they are at
+    /// hand (`min_static_rejection`, [`blobs_seen`]).
+    pub fn update_seen(&mut self, flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics, ego: &EgoMotion) -> Option<Threat> {
+        // The frames cost a motion search per blob: only where the key asks for them.
+        let images = images.filter(|_| self.cfg.min_static_rejection > 0.0);
+        let mut all = blobs_seen(flow, images, k, ego, &self.cfg);
         if !self.cfg.track_every_blob {
             all.truncate(1);
         }
@@ -689,6 +877,141 @@ mod tests {
                 static_scene(x)
             }
         }
+    }
+
+    #[test]
+    fn flow_along_the_epipolar_direction_no_static_point_makes_is_motion_with_min_static_depth_m() {
+        // Flying forward at 1 m/s; estimated flow, uncertain everywhere, without the looming
+        // cue. A ball 3 m ahead above the focus of expansion rises at 3 m/s while it closes at
+        // 4 m/s: its image runs up, along the static epipolar direction there, about 9.5 px a
+        // frame, where a static point 0.3 m away would make 5.4 px.
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let v = Vector3::new(0.0, 0.0, 1.0);
+        let ego = EgoMotion::translating(v);
+        let dt = 1.0 / 15.0;
+        let uncertain = |mut f: FlowField| {
+            f.sigma_u.iter_mut().for_each(|s| *s = 3.0);
+            f
+        };
+        let mut cfg = Config::default_config().for_flow(crate::flow::FlowKind::Onnx).detector;
+        cfg.min_looming_per_s = 0.0;
+        let scene = uncertain(exact_flow(&k, v, dt, static_scene));
+        let rising = uncertain(exact_flow(
+            &k,
+            v,
+            dt,
+            ball_before_static_scene(Vector3::new(0.0, -0.6, 3.0), Vector3::new(0.0, -3.0, -4.0), 0.1),
+        ));
+        assert!(candidate(&scene, &k, &ego, &cfg).is_none(), "the static scene alone");
+        assert!(
+            candidate(&rising, &k, &ego, &cfg).is_none(),
+            "no flow across the epipolar direction: missed"
+        );
+        cfg.min_static_depth_m = 0.3;
+        assert!(candidate(&scene, &k, &ego, &cfg).is_none(), "nothing static is nearer than 1 m");
+        let c = candidate(&rising, &k, &ego, &cfg).expect("faster outward than any static point");
+        assert!(c.centre.x.abs() < 0.1 && (-0.25..-0.05).contains(&c.centre.y), "{:?}", c.centre);
+        assert!(
+            c.image_velocity.y < -0.3 && c.image_velocity.x.abs() < 0.3 * -c.image_velocity.y,
+            "{:?}",
+            c.image_velocity
+        );
+        // Below the focus of expansion the same rise runs toward it: no static point does that.
+        let below = uncertain(exact_flow(
+            &k,
+            v,
+            dt,
+            ball_before_static_scene(Vector3::new(0.0, 0.3, 2.0), Vector3::new(0.0, -1.5, -4.0), 0.15),
+        ));
+        let c = candidate(&below, &k, &ego, &cfg).expect("flow toward the focus of expansion");
+        assert!(c.centre.y > 0.05 && c.image_velocity.y < 0.0, "{c:?}");
+        cfg.min_static_depth_m = 0.0;
+        assert!(candidate(&below, &k, &ego, &cfg).is_none(), "without the key it is static");
+    }
+
+    #[test]
+    fn a_blob_the_static_flow_explains_as_well_is_left_out_with_min_static_rejection() {
+        // Camera moving right (static flow along -x): the textured background moves 2 px left.
+        // A textured object moves 12 px up and its flow says so; elsewhere a textureless patch
+        // has the same uncertain 12 px upward flow, a guess no image can check, and so has a
+        // patch of the textured background, where the images fit it no better than the
+        // nearest static flow (none).
+        let (w, h) = (160, 120);
+        let k = Intrinsics::from_hfov(w, h, 80.0);
+        // Value noise: random grey levels every 3 px, interpolated in between.
+        let cell = |i: usize, j: usize, salt: u64| {
+            let mut z = (i as u64) << 32 ^ (j as u64) << 8 ^ salt;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) & 0xff) as f64
+        };
+        let texture = |x: usize, y: usize, salt: u64| {
+            let (fx, fy) = (x as f64 / 3.0, y as f64 / 3.0);
+            let (i, j) = (fx as usize, fy as usize);
+            let (a, b) = (fx - i as f64, fy - j as f64);
+            let top = cell(i, j, salt) * (1.0 - a) + cell(i + 1, j, salt) * a;
+            let bottom = cell(i, j + 1, salt) * (1.0 - a) + cell(i + 1, j + 1, salt) * a;
+            (top * (1.0 - b) + bottom * b) as u8
+        };
+        let object = |r: usize, c: usize| (55..65).contains(&r) && (95..105).contains(&c);
+        let flat = |r: usize, c: usize| (25..95).contains(&r) && (10..60).contains(&c);
+        let mut prev = vec![0u8; w * h];
+        let mut next = vec![0u8; w * h];
+        for r in 0..h {
+            for c in 0..w {
+                prev[r * w + c] = if object(r, c) { texture(c, r, 1) } else { texture(c, r, 0) };
+                next[r * w + c] = texture(c + 2, r, 0);
+                if flat(r, c) {
+                    (prev[r * w + c], next[r * w + c]) = (128, 128);
+                }
+            }
+        }
+        for r in 55..65 {
+            for c in 95..105 {
+                next[(r - 12) * w + c] = texture(c, r, 1);
+            }
+        }
+        let mut f = FlowField::uniform(w, h, 0.0, 1.0 / 15.0, (-2.0, 0.0), 0.1);
+        paint(&mut f, 55..65, 95..105, (Some(0.0), Some(-12.0)));
+        paint(&mut f, 50..60, 30..40, (Some(0.0), Some(-12.0)));
+        paint(&mut f, 80..90, 130..140, (Some(0.0), Some(-12.0)));
+        fn gray(d: &[u8], w: usize) -> Gray<'_> {
+            Gray {
+                width: w,
+                height: d.len() / w,
+                data: d,
+            }
+        }
+        let images = Some((gray(&prev, w), gray(&next, w)));
+        let mut cfg = Config::default_config().for_flow(crate::flow::FlowKind::Onnx).detector;
+        let centres = |cfg: &DetectorConfig, images| {
+            blobs_seen(&f, images, &k, &EGO, cfg)
+                .iter()
+                .map(|b| b.centre_px)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(centres(&cfg, images).len(), 3, "off: all three are motion");
+        let seen = blobs_seen(&f, images, &k, &EGO, &cfg);
+        let rejection = |cx: f64| {
+            seen.iter()
+                .find(|b| (b.centre_px[0] - cx).abs() < 6.0)
+                .map(|b| b.static_rejection)
+                .unwrap()
+        };
+        let (moving, textureless, wrong) = (rejection(100.0), rejection(35.0), rejection(135.0));
+        assert!(
+            moving.unwrap() > 5.0 && textureless.is_none() && wrong.unwrap() < 1.5,
+            "{moving:?} {textureless:?} {wrong:?}"
+        );
+        cfg.min_static_rejection = 2.0;
+        let kept = centres(&cfg, images);
+        assert_eq!(kept.len(), 1, "{kept:?}");
+        assert!((kept[0][0] - 100.0).abs() < 1.0 && (kept[0][1] - 60.0).abs() < 1.0, "{kept:?}");
+        assert_eq!(
+            centres(&cfg, None).len(),
+            3,
+            "without the frames the key cannot judge and keeps all"
+        );
     }
 
     #[test]

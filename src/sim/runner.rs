@@ -274,7 +274,17 @@ pub fn run_recorded(
                             if let Method::MinNav { flow: kind, .. } = method {
                                 if kind != FlowKind::Oracle {
                                     debug_against_truth(&pair, &flow, &intr, &ego, cfg, kind);
-                                    debug_blobs(&scene, prev, &frame, &flow, &intr, &ego, &cfg.for_flow(kind).detector);
+                                    debug_blobs(
+                                        &scene,
+                                        prev,
+                                        &frame,
+                                        &pair,
+                                        &flow,
+                                        &truth,
+                                        &intr,
+                                        &ego,
+                                        &cfg.for_flow(kind).detector,
+                                    );
                                 }
                                 debug_memory(&scene, pilot.memory(), frame.t, &vehicle.position);
                                 debug_near_points(&scene, prev, &truth, &flow, &intr, &ego, cfg);
@@ -314,10 +324,13 @@ pub fn run_recorded(
                                 }
                                 f.ok().map(|f| (f, ego))
                             });
-                        let long = long.as_ref().map(|(f, e)| (f, e));
+                        let beside = crate::control::pilot::Beside {
+                            long: long.as_ref().map(|(f, e)| (f, e)),
+                            images: Some((pair.prev, pair.next)),
+                        };
                         percept.percept = match &truth_flow {
-                            Some(tf) => pilot.perceive_ablated(&flow, tf, oracle_for, long, &intr, &ego),
-                            None => pilot.perceive_long(&flow, long, &intr, &ego),
+                            Some(tf) => pilot.perceive_ablated(&flow, tf, oracle_for, beside, &intr, &ego),
+                            None => pilot.perceive_with(&flow, beside, &intr, &ego),
                         };
                         if let Some(rec) = rec {
                             rec.annotations(flow.t, percept.percept.free.as_ref(), percept.percept.threat.as_ref());
@@ -611,14 +624,20 @@ fn debug_near_points(scene: &Scene, prev: &Frame, truth: &TrueFlow, flow: &FlowF
     );
 }
 
-/// Debug log: every detector blob of the estimated flow with its features, and how many pixels
-/// of a moving object (in either frame) its box, grown by 3 px, holds: to tune the detector
+/// Debug log: every detector blob of the estimated flow with its features (its
+/// `static_rejection` too, whatever `min_static_rejection` says), how many pixels of a moving
+/// object (in either frame) its box, grown by 3 px, holds, and over the box itself the true
+/// flow's mean, the mean length of its part no static point explains, the mean true depth and
+/// the share of textured pixels (a grey-level gradient of 8 or more): to tune the detector
 /// against estimation error.
+#[allow(clippy::too_many_arguments)]
 fn debug_blobs(
     scene: &Scene,
     prev: &Frame,
     frame: &Frame,
+    pair: &FramePair,
     flow: &FlowField,
+    truth: &TrueFlow,
     k: &Intrinsics,
     ego: &EgoMotion,
     cfg: &crate::config::DetectorConfig,
@@ -626,8 +645,40 @@ fn debug_blobs(
     let w = flow.width;
     let dynamic = |f: &Frame, i: usize| f.object[i] != u16::MAX && scene.objects[f.object[i] as usize].category == Category::Dynamic;
     let any_dyn = (0..w * flow.height).filter(|&i| dynamic(prev, i) || dynamic(frame, i)).count();
-    for b in crate::perception::detector::blobs(flow, k, ego, cfg) {
+    let rot = ego.derotator(k, flow.dt_s);
+    let tr = ego.velocity_cam_m_s * flow.dt_s;
+    // Every blob, those `min_static_rejection` leaves out too.
+    let all = crate::config::DetectorConfig {
+        min_static_rejection: 0.0,
+        ..cfg.clone()
+    };
+    for b in crate::perception::detector::blobs_seen(flow, Some((pair.prev, pair.next)), k, ego, &all) {
         let [c0, r0, c1, r1] = b.bbox_px;
+        let inside: Vec<usize> = (r0..r1)
+            .flat_map(|r| (c0..c1).map(move |c| r * w + c))
+            .filter(|&i| truth.known[i])
+            .collect();
+        let m = inside.len().max(1) as f64;
+        let mean = |f: &dyn Fn(usize) -> f64| inside.iter().map(|&i| f(i)).sum::<f64>() / m;
+        let true_indep = mean(&|i| {
+            let (c, r) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+            let d = rot.apply(c, r, f64::from(truth.u[i]), f64::from(truth.v[i]));
+            let [a, b] = if cfg.min_static_depth_m > 0.0 {
+                crate::perception::detector::beyond_static(k, &tr, cfg.min_static_depth_m, c, r, d)
+            } else {
+                crate::perception::detector::independent_of(k, &ego.velocity_cam_m_s, c, r, d)
+            };
+            a.hypot(b)
+        });
+        let (tu, tv) = (mean(&|i| f64::from(truth.u[i])), mean(&|i| f64::from(truth.v[i])));
+        let true_depth_m = mean(&|i| f64::from(prev.depth[i]).min(99.0));
+        // Share of the box's pixels with a grey-level gradient of 8 or more.
+        let gp = |j: usize| f64::from(pair.prev.data[j]);
+        let textured = (r0.max(1)..r1.min(flow.height - 1))
+            .flat_map(|r| (c0.max(1)..c1.min(w - 1)).map(move |c| r * w + c))
+            .filter(|&i| ((gp(i + 1) - gp(i - 1)).abs() / 2.0).max((gp(i + w) - gp(i - w)).abs() / 2.0) >= 8.0)
+            .count() as f64
+            / ((r1 - r0) * (c1 - c0)).max(1) as f64;
         let (c0, r0, c1, r1) = (
             c0.saturating_sub(3),
             r0.saturating_sub(3),
@@ -648,6 +699,12 @@ fn debug_blobs(
             coherence = b.coherence,
             sigma = b.mean_sigma_px,
             indep = b.mean_independent_px,
+            tu,
+            tv,
+            true_indep,
+            true_depth_m,
+            static_rejection = b.static_rejection,
+            textured,
             dyn_px,
             any_dyn,
             "blob"
