@@ -278,6 +278,10 @@ pub struct DetectorConfig {
     /// fits as well.
     #[serde(default)]
     pub min_static_rejection: f64,
+    /// ... only while a hole in a wall is being passed (false, the value for configs written
+    /// before the key: always), where a false threat pushes the vehicle into the rim.
+    #[serde(default)]
+    pub static_rejection_passing_only: bool,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -1183,6 +1187,7 @@ mod tests {
             "track_every_blob",
             "min_static_depth_m",
             "min_static_rejection",
+            "static_rejection_passing_only",
             "refit_",
             "retreat_when_cut",
             "accumulate_frames",
@@ -1205,6 +1210,7 @@ mod tests {
         assert_eq!(o.detector.measured_relative_error, 0.0);
         assert!(!o.detector.ignore_leaving_view && !o.detector.track_every_blob);
         assert_eq!((o.detector.min_static_depth_m, o.detector.min_static_rejection), (0.0, 0.0));
+        assert!(!o.detector.static_rejection_passing_only);
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);
         assert_eq!(o.free_space.baseline_frames, 1);
         assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow);

@@ -135,6 +135,11 @@ impl Navigator {
         Some(d - (state.position_ned_m.coords - Vector3::from(start_ned)).dot(&heading))
     }
 
+    /// Whether a forward move through a near frame (a hole in a wall) is under way.
+    pub fn passing_frame(&self) -> bool {
+        matches!(self.phase, Phase::Forward { .. }) && self.frame_depth_m.is_some_and(|d| d <= self.cfg.forward_pass_depth_m)
+    }
+
     /// Whether free space found in flow valid at `t` is what the navigator is waiting for.
     fn wants_percept(&self, t: f64) -> bool {
         match self.phase {
@@ -636,6 +641,7 @@ mod tests {
     #[test]
     fn forward_moves_are_sized_from_the_depth_of_what_frames_the_free_region() {
         let cfg = Config::default_config().navigator;
+        assert!(!Navigator::new(cfg.clone(), goal(), true, 0.0).passing_frame(), "no move yet");
         let step = cfg.forward_speed_m_s * cfg.forward_duration_s;
         // (depth of the frame, expected forward distance)
         let cases = [
@@ -667,6 +673,11 @@ mod tests {
             let mut moved = state(t, 0.0);
             moved.position_ned_m.x += 1.0;
             let ahead = (nav.frame_ahead_m(&state(t, 0.0)), nav.frame_ahead_m(&moved));
+            assert_eq!(
+                nav.passing_frame(),
+                depth.is_some_and(|d| d <= cfg.forward_pass_depth_m),
+                "depth {depth:?}"
+            );
             match depth.filter(|d| *d <= cfg.forward_pass_depth_m) {
                 Some(d) => assert!(
                     ahead.0.is_some_and(|a| (a - d).abs() < 1e-9) && ahead.1.is_some_and(|a| (a - (d - 1.0)).abs() < 1e-9),

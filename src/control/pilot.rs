@@ -218,6 +218,10 @@ impl Pilot {
         intrinsics: &Intrinsics,
         ego: &EgoMotion,
     ) -> Percept {
+        // With `static_rejection_passing_only` the frames go to the detector only while a hole
+        // is being passed.
+        let passing = matches!(&self.planner, Planner::MinNav(n) if n.passing_frame());
+        let images = images.filter(|_| passing || !self.detector.config().static_rejection_passing_only);
         let threat = self.detector.update_seen(for_detector, images, intrinsics, ego);
         // One frame: its own flow, derotated inside (the sum of one frame rounds the derotated
         // flow to f32 first).

@@ -517,6 +517,10 @@ impl DynamicDetector {
         self.last_bbox
     }
 
+    pub fn config(&self) -> &DetectorConfig {
+        &self.cfg
+    }
+
     pub fn reset(&mut self) {
         self.last.clear();
         self.last_bbox = None;
