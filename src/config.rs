@@ -271,11 +271,11 @@ pub struct DetectorConfig {
     /// outward than a point this near (`perception::detector::beyond_static`).
     #[serde(default)]
     pub min_static_depth_m: f64,
-    /// Where the two frames are at hand (the simulator), a blob counts only where the nearest
-    /// static flow explains the images at least this many times worse than the flow does
-    /// (`perception::detector::static_rejection`; 0, the value for configs written before the
-    /// key: off): estimated flow on a textureless near wall is a guess that any static flow
-    /// fits as well.
+    /// Where the two frames are at hand (the simulator), a blob counts only where any static
+    /// surface explains them over its textured pixels at least this many times worse than one
+    /// motion of the blob does (`perception::detector::static_rejection`; 0, the value for
+    /// configs written before the key: off): estimated flow on a near wall is often a guess
+    /// that a static surface fits as well.
     #[serde(default)]
     pub min_static_rejection: f64,
     /// ... only while a hole in a wall is being passed (false, the value for configs written

@@ -130,14 +130,20 @@ impl Navigator {
         let Phase::Forward { start_ned, .. } = self.phase else {
             return None;
         };
-        let d = self.frame_depth_m.filter(|d| *d <= self.cfg.forward_pass_depth_m)?;
+        let d = self.pass_depth_m()?;
         let heading = heading_to_ned(&Vector3::x(), state.yaw());
         Some(d - (state.position_ned_m.coords - Vector3::from(start_ned)).dot(&heading))
     }
 
     /// Whether a forward move through a near frame (a hole in a wall) is under way.
     pub fn passing_frame(&self) -> bool {
-        matches!(self.phase, Phase::Forward { .. }) && self.frame_depth_m.is_some_and(|d| d <= self.cfg.forward_pass_depth_m)
+        matches!(self.phase, Phase::Forward { .. }) && self.pass_depth_m().is_some()
+    }
+
+    /// The depth of the frame around the free region, where it is near enough to pass through
+    /// (`forward_pass_depth_m`).
+    fn pass_depth_m(&self) -> Option<f64> {
+        self.frame_depth_m.filter(|d| *d <= self.cfg.forward_pass_depth_m)
     }
 
     /// Whether free space found in flow valid at `t` is what the navigator is waiting for.
@@ -207,7 +213,7 @@ impl Navigator {
                         && state.velocity_ned_m_s.norm() < c.settle_speed_m_s;
                     // Before a move through a near frame (a gap) the alignment may take longer:
                     // the position controller closes the last centimetres slowly.
-                    let passing = self.frame_depth_m.is_some_and(|d| d <= c.forward_pass_depth_m);
+                    let passing = self.pass_depth_m().is_some();
                     let timeout_s = if passing { c.align_pass_timeout_s } else { c.align_timeout_s };
                     if arrived || now - since >= timeout_s {
                         self.phase = Phase::Turn { since: now };

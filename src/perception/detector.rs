@@ -45,8 +45,9 @@ pub struct Candidate {
     pub mean_sigma_px: f64,
     /// Mean length of the unexplained flow, pixels.
     pub mean_independent_px: f64,
-    /// How much worse the nearest static flow explains the images over the blob than the flow
-    /// does ([`static_rejection`]); None where the images were not given.
+    /// How much worse any static surface explains the two frames over the blob's textured
+    /// pixels than one motion of them does ([`static_rejection`]); None where the frames were
+    /// not given or the blob has no textured pixel.
     pub static_rejection: Option<f64>,
 }
 
@@ -100,6 +101,44 @@ pub(crate) fn beyond_static(k: &Intrinsics, tr: &nalgebra::Vector3<f64>, min_dep
     let rho_max = if gap > 1e-9 { 1.0 / gap } else { f64::INFINITY };
     let rho = ((u * ex + v * ey) / el2).clamp(0.0, rho_max);
     [u - rho * ex, v - rho * ey]
+}
+
+/// The part of the derotated flow `d` at pixel centre `(c, r)` that the detector counts as
+/// motion: [`beyond_static`] with `min_static_depth_m`, else [`independent_of`]. `ego`'s
+/// velocity `vc` and the interval's translation `tr` (camera frame).
+#[inline]
+pub(crate) fn unexplained(
+    k: &Intrinsics,
+    (vc, tr): (&nalgebra::Vector3<f64>, &nalgebra::Vector3<f64>),
+    cfg: &DetectorConfig,
+    c: f64,
+    r: f64,
+    d: [f64; 2],
+) -> [f64; 2] {
+    if cfg.min_static_depth_m > 0.0 {
+        beyond_static(k, tr, cfg.min_static_depth_m, c, r, d)
+    } else {
+        independent_of(k, vc, c, r, d)
+    }
+}
+
+/// Whether pixel `i` of `img` is textured: a grey-level gradient (half the central difference,
+/// the larger of x and y; 0 across the image's edge) of [`MIN_GRADIENT`] or more.
+pub(crate) fn textured(img: Gray, i: usize) -> bool {
+    let (w, h) = (img.width, img.height);
+    let (c, r) = (i % w, i / w);
+    let g = |j: usize| f32::from(img.data[j]);
+    let gx = if c > 0 && c + 1 < w {
+        (g(i + 1) - g(i - 1)).abs() / 2.0
+    } else {
+        0.0
+    };
+    let gy = if r > 0 && r + 1 < h {
+        (g(i + w) - g(i - w)).abs() / 2.0
+    } else {
+        0.0
+    };
+    gx.max(gy) >= MIN_GRADIENT
 }
 
 /// Every pixel's flow with the interval's rotation removed, pixels.
@@ -242,8 +281,7 @@ const REJECTION_TRUNCATE: f32 = 30.0;
 const REJECTION_DEPTHS: u32 = 64;
 
 /// How far (px, both ways, in steps of half a pixel) [`static_rejection`] lets a static
-/// surface's flow miss: the error of the camera's motion from telemetry (0.4 to 0.6 px seen on
-/// a turning camera's 6 px of rotational flow).
+/// surface's flow miss: the error of the camera's motion from telemetry.
 const REJECTION_SLACK_PX: f64 = 1.0;
 
 /// Without `min_static_depth_m`, the nearest static point [`static_rejection`] allows, m.
@@ -271,27 +309,10 @@ pub fn static_rejection(
     nearest_m: f64,
     pixels: &[usize],
 ) -> Option<f64> {
-    let (w, h) = (flow.width, flow.height);
+    let w = flow.width;
     let (prev, next) = (images.prev, images.next);
     let g = |j: usize| f32::from(prev.data[j]);
-    let textured: Vec<usize> = pixels
-        .iter()
-        .copied()
-        .filter(|&i| {
-            let (c, r) = (i % w, i / w);
-            let gx = if c > 0 && c + 1 < w {
-                (g(i + 1) - g(i - 1)).abs() / 2.0
-            } else {
-                0.0
-            };
-            let gy = if r > 0 && r + 1 < h {
-                (g(i + w) - g(i - w)).abs() / 2.0
-            } else {
-                0.0
-            };
-            gx.max(gy) >= MIN_GRADIENT
-        })
-        .collect();
+    let textured: Vec<usize> = pixels.iter().copied().filter(|&i| textured(prev, i)).collect();
     if textured.is_empty() {
         return None;
     }
@@ -368,12 +389,14 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
     let tr = ego.velocity_cam_m_s * flow.dt_s;
     let indep: Vec<[f64; 2]> = (0..w * h)
         .map(|i| {
-            let (c, r) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-            if cfg.min_static_depth_m > 0.0 {
-                beyond_static(k, &tr, cfg.min_static_depth_m, c, r, d[i])
-            } else {
-                independent_of(k, &ego.velocity_cam_m_s, c, r, d[i])
-            }
+            unexplained(
+                k,
+                (&ego.velocity_cam_m_s, &tr),
+                cfg,
+                (i % w) as f64 + 0.5,
+                (i / w) as f64 + 0.5,
+                d[i],
+            )
         })
         .collect();
     let thresh2 = thresh_px * thresh_px;

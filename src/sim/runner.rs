@@ -628,8 +628,8 @@ fn debug_near_points(scene: &Scene, prev: &Frame, truth: &TrueFlow, flow: &FlowF
 /// `static_rejection` too, whatever `min_static_rejection` says), how many pixels of a moving
 /// object (in either frame) its box, grown by 3 px, holds, and over the box itself the true
 /// flow's mean, the mean length of its part no static point explains, the mean true depth and
-/// the share of textured pixels (a grey-level gradient of 8 or more): to tune the detector
-/// against estimation error.
+/// the share of textured pixels (`detector::textured`): to tune the detector against
+/// estimation error.
 #[allow(clippy::too_many_arguments)]
 fn debug_blobs(
     scene: &Scene,
@@ -663,20 +663,16 @@ fn debug_blobs(
         let true_indep = mean(&|i| {
             let (c, r) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
             let d = rot.apply(c, r, f64::from(truth.u[i]), f64::from(truth.v[i]));
-            let [a, b] = if cfg.min_static_depth_m > 0.0 {
-                crate::perception::detector::beyond_static(k, &tr, cfg.min_static_depth_m, c, r, d)
-            } else {
-                crate::perception::detector::independent_of(k, &ego.velocity_cam_m_s, c, r, d)
-            };
+            let [a, b] = crate::perception::detector::unexplained(k, (&ego.velocity_cam_m_s, &tr), cfg, c, r, d);
             a.hypot(b)
         });
         let (tu, tv) = (mean(&|i| f64::from(truth.u[i])), mean(&|i| f64::from(truth.v[i])));
         let true_depth_m = mean(&|i| f64::from(prev.depth[i]).min(99.0));
-        // Share of the box's pixels with a grey-level gradient of 8 or more.
-        let gp = |j: usize| f64::from(pair.prev.data[j]);
+        // Share of the box's pixels that are textured (the rows and columns inside the image's
+        // edge).
         let textured = (r0.max(1)..r1.min(flow.height - 1))
             .flat_map(|r| (c0.max(1)..c1.min(w - 1)).map(move |c| r * w + c))
-            .filter(|&i| ((gp(i + 1) - gp(i - 1)).abs() / 2.0).max((gp(i + w) - gp(i - w)).abs() / 2.0) >= 8.0)
+            .filter(|&i| crate::perception::detector::textured(pair.prev, i))
             .count() as f64
             / ((r1 - r0) * (c1 - c0)).max(1) as f64;
         let (c0, r0, c1, r1) = (
