@@ -157,6 +157,10 @@ pub struct FlowConfig {
     /// Refit: at most this many regions a frame, the largest.
     #[serde(default = "refit_max_regions")]
     pub refit_max_regions: usize,
+    /// Refit: the shifts searched reach this far either way of the region's mean flow, pixels
+    /// (8, the value for configs written before the key).
+    #[serde(default = "refit_search_px")]
+    pub refit_search_px: f64,
 }
 
 fn refit_min_residual() -> f64 {
@@ -179,6 +183,9 @@ fn refit_min_distinctness() -> f64 {
 }
 fn refit_max_regions() -> usize {
     8
+}
+fn refit_search_px() -> f64 {
+    8.0
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -516,6 +523,13 @@ pub struct DodgeConfig {
     /// A threat while the vehicle is within this of the plane of a near frame it is passing
     /// (a hole in a wall): straight back the way it came (0: off).
     pub frame_zone_m: f64,
+    /// While a hole in a near wall is passed, a threat whose centre lies farther than this many
+    /// of the hole's radii from the hole's centre (both as the navigator's alignment found them,
+    /// projected into the current view) is taken as the hole's rim and not dodged: the wall
+    /// hides anything beyond it, and what comes through the hole at the camera keeps its
+    /// bearing, inside the hole (0, the value for configs written before the key: off).
+    #[serde(default)]
+    pub rim_radii: f64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -820,6 +834,7 @@ impl Config {
         range("flow.refit_max_residual", f.refit_max_residual, 0.0, 255.0)?;
         range("flow.refit_min_distinctness", f.refit_min_distinctness, 1.0, 100.0)?;
         range("flow.refit_max_regions", f.refit_max_regions as f64, 0.0, 1000.0)?;
+        range("flow.refit_search_px", f.refit_search_px, 0.0, 64.0)?;
         if !["ultrafast", "fast", "medium"].contains(&f.dis_preset.as_str()) {
             return Err(ConfigError::Invalid {
                 key: "flow.dis_preset",
@@ -950,6 +965,7 @@ impl Config {
         nonneg("dodge.backward_every_s", dg.backward_every_s)?;
         nonneg("dodge.refractory_s", dg.refractory_s)?;
         nonneg("dodge.frame_zone_m", dg.frame_zone_m)?;
+        nonneg("dodge.rim_radii", dg.rim_radii)?;
         let sv = &self.supervisor;
         pos("supervisor.max_command_age_s", sv.max_command_age_s)?;
         pos("supervisor.max_speed_m_s", sv.max_speed_m_s)?;
@@ -1190,6 +1206,7 @@ mod tests {
             "static_rejection_passing_only",
             "refit_",
             "retreat_when_cut",
+            "rim_radii",
             "accumulate_frames",
             "baseline_frames",
             "oracle_for",
@@ -1211,7 +1228,9 @@ mod tests {
         assert!(!o.detector.ignore_leaving_view && !o.detector.track_every_blob);
         assert_eq!((o.detector.min_static_depth_m, o.detector.min_static_rejection), (0.0, 0.0));
         assert!(!o.detector.static_rejection_passing_only);
+        assert_eq!(o.dodge.rim_radii, 0.0);
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);
+        assert_eq!(o.flow.refit_search_px, 8.0);
         assert_eq!(o.free_space.baseline_frames, 1);
         assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow);
         assert_eq!((o.memory.confirm_frames, o.memory.confirm_window_s), (1, 0.0));

@@ -100,6 +100,10 @@ impl<'a> Surroundings<'a> {
 }
 
 impl DodgePlanner {
+    pub fn config(&self) -> &DodgeConfig {
+        &self.cfg
+    }
+
     pub fn new(cfg: DodgeConfig) -> Self {
         Self {
             cfg,

@@ -15,7 +15,7 @@ use crate::config::NavigatorConfig;
 use crate::geometry::{heading_to_ned, wrap_pi};
 use crate::perception::free_space::FreeSpace;
 use crate::perception::memory::PointMemory;
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Point3, Vector2, Vector3};
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Phase {
@@ -75,6 +75,8 @@ pub struct Navigator {
     kept: Option<FreeSpace>,
     /// Depth of what framed the free region the last alignment aimed at.
     frame_depth_m: Option<f64>,
+    /// That free region as a disc on the frame's plane: centre (local NED) and radius, metres.
+    hole: Option<([f64; 3], f64)>,
     /// The last alignment was long: look again before forward (at most
     /// `align_max_rechecks` times running).
     recheck: bool,
@@ -102,6 +104,7 @@ impl Navigator {
             sign: [1.0, 1.0],
             kept: None,
             frame_depth_m: None,
+            hole: None,
             recheck: false,
             rechecks: 0,
             retreats: 0,
@@ -133,6 +136,20 @@ impl Navigator {
         let d = self.pass_depth_m()?;
         let heading = heading_to_ned(&Vector3::x(), state.yaw());
         Some(d - (state.position_ned_m.coords - Vector3::from(start_ned)).dot(&heading))
+    }
+
+    /// In a forward move through a near frame (a hole in a wall), the hole as the current view
+    /// sees it: its centre in normalised image coordinates and its radius in normalised units
+    /// (the largest disc inside the free region the alignment aimed at, placed on the frame's
+    /// plane from where it was found). None otherwise, and once the plane is at or behind
+    /// the camera.
+    pub fn hole_in_view(&self, state: &VehicleState) -> Option<(Vector2<f64>, f64)> {
+        if !self.passing_frame() {
+            return None;
+        }
+        let (centre, radius_m) = self.hole?;
+        let c = state.pose().world_to_camera(&Point3::from(centre));
+        (c.z > 1e-3).then(|| (Vector2::new(c.x / c.z, c.y / c.z), radius_m / c.z))
     }
 
     /// Whether a forward move through a near frame (a hole in a wall) is under way.
@@ -323,6 +340,13 @@ impl Navigator {
         // Distance to what frames the free region: from its flow when the exploratory move gave
         // scale, else from its apparent size (a gap of the reference width seen that large).
         self.frame_depth_m = kept.as_ref().and_then(|f| f.boundary_depth_m);
+        // The free region on the frame's plane, seen from here (the exploratory move that
+        // found it was small).
+        self.hole = kept.as_ref().zip(self.frame_depth_m).map(|(f, d)| {
+            let pose = state.pose();
+            let c = pose.position_ned_m + pose.camera_vec_to_world(&Vector3::new(f.centre.x * d, f.centre.y * d, d));
+            ([c.x, c.y, c.z], f.inner_radius_norm * d)
+        });
         let size = kept.as_ref().map_or(1.0, |f| (2.0 * f.inner_radius_norm).max(1e-3));
         let distance = kept
             .as_ref()
@@ -430,7 +454,6 @@ mod tests {
     use super::*;
     use crate::config::Config;
     use crate::geometry::attitude_from_accel;
-    use nalgebra::Point3;
 
     fn state(t: f64, yaw: f64) -> VehicleState {
         VehicleState {
@@ -642,6 +665,33 @@ mod tests {
             targets.len() + backs,
             "each back-off comes in place of a forward leg: {with:?} against {targets:?}"
         );
+    }
+
+    #[test]
+    fn the_hole_being_passed_is_seen_where_the_alignment_put_it() {
+        let cfg = Config::default_config().navigator;
+        let depth = 1.2;
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let mut t = 0.0;
+        while t < 6.0 && !matches!(nav.phase(), Phase::Forward { .. }) {
+            let mut f = free_at(t, 0.0, 0.0);
+            f.boundary_depth_m = Some(depth);
+            assert_eq!(nav.hole_in_view(&state(t, 0.0)), None, "not passing yet: {:?}", nav.phase());
+            nav.step(t, &state(t, 0.0), Some(&f));
+            t += 0.02;
+        }
+        assert!(nav.passing_frame(), "{:?}", nav.phase());
+        // 0.6 m on and 0.1 m to the right: the hole (radius 0.35 x 1.2 m on its plane, 0.6 m
+        // ahead now) is twice as large as it was found, and 0.1 / 0.6 to the left.
+        let mut moved = state(t, 0.0);
+        moved.position_ned_m.x += 0.6;
+        moved.position_ned_m.y += 0.1;
+        let (c, r) = nav.hole_in_view(&moved).expect("in view");
+        assert!((c - Vector2::new(-0.1 / 0.6, 0.0)).norm() < 1e-9, "{c:?}");
+        assert!((r - 0.35 * depth / 0.6).abs() < 1e-9, "{r}");
+        // Past the plane: nothing in view.
+        moved.position_ned_m.x += 0.7;
+        assert_eq!(nav.hole_in_view(&moved), None);
     }
 
     #[test]

@@ -290,24 +290,30 @@ impl Pilot {
             self.blocked_sectors = percept.blocked_sectors;
         }
         if let Some(th) = &percept.threat {
-            let before = self.dodge.count;
-            let frame_ahead_m = match &self.planner {
-                Planner::MinNav(n) => n.frame_ahead_m(state),
-                Planner::Depth(_) => None,
+            let (frame_ahead_m, hole) = match &self.planner {
+                Planner::MinNav(n) => (n.frame_ahead_m(state), n.hole_in_view(state)),
+                Planner::Depth(_) => (None, None),
             };
-            let around = Surroundings {
-                fence: self.supervisor.fence(),
-                blocked: self.blocked_sectors.as_ref(),
-                memory: Some(&self.memory),
-                frame_ahead_m,
-            };
-            self.dodge.on_threat(now, th, state, &around);
-            dodged = self.dodge.count > before;
-            if dodged {
-                tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, motion = ?th.image_velocity, dir = ?self.dodge.active(), "dodge");
+            // Passing a hole with `rim_radii`: a threat well outside the hole is its rim.
+            let radii = self.dodge.config().rim_radii;
+            if radii > 0.0 && hole.is_some_and(|(c, r)| (th.centre - c).norm() > radii * r) {
+                tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, ?hole, "threat on the rim of the hole being passed: not dodged");
             } else {
-                // Within the refractory time of the last dodge (or its push and brake).
-                tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, "threat during refractory time");
+                let before = self.dodge.count;
+                let around = Surroundings {
+                    fence: self.supervisor.fence(),
+                    blocked: self.blocked_sectors.as_ref(),
+                    memory: Some(&self.memory),
+                    frame_ahead_m,
+                };
+                self.dodge.on_threat(now, th, state, &around);
+                dodged = self.dodge.count > before;
+                if dodged {
+                    tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, motion = ?th.image_velocity, ?hole, dir = ?self.dodge.active(), "dodge");
+                } else {
+                    // Within the refractory time of the last dodge (or its push and brake).
+                    tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, "threat during refractory time");
+                }
             }
         }
         if let Some(f) = &percept.free {
@@ -428,6 +434,66 @@ mod tests {
         // The reflex is short; afterwards the navigator has the vehicle again.
         let after = p.step(5.0, &state(5.0));
         assert_eq!(after.source, Source::Navigator);
+    }
+
+    #[test]
+    fn passing_a_hole_a_threat_on_its_rim_is_not_dodged_with_rim_radii() {
+        // Free space 1.2 m ahead framed by a wall (a hole of radius 0.35 x 1.2 m): the
+        // navigator aligns and flies forward through it.
+        let hole = FreeSpace {
+            t: 0.0,
+            centre: Vector2::zeros(),
+            centre_px: [80.0, 60.0],
+            area_fraction: 0.2,
+            inner_radius_px: 30.0,
+            inner_radius_norm: 0.35,
+            contour: vec![],
+            threshold_px: 1.0,
+            boundary_depth_m: Some(1.2),
+        };
+        let passing = |radii: f64| {
+            let mut cfg = Config::default_config();
+            cfg.dodge.rim_radii = radii;
+            let mut p = pilot_with(&cfg);
+            let mut t = 0.0;
+            while t < 10.0 && !matches!(p.phase(), Some(Phase::Forward { .. })) {
+                let free = FreeSpace { t, ..hole.clone() };
+                p.on_percept(
+                    t,
+                    &Percept {
+                        t,
+                        free: Some(free),
+                        ..Default::default()
+                    },
+                    &state(t),
+                );
+                p.step(t, &state(t));
+                t += 0.02;
+            }
+            assert!(matches!(p.phase(), Some(Phase::Forward { .. })), "{:?}", p.phase());
+            (p, t)
+        };
+        let threat_at = |t: f64, x: f64, y: f64| Percept {
+            t,
+            threat: Some(Threat {
+                t,
+                centre: Vector2::new(x, y),
+                image_velocity: Vector2::new(1.0, 0.0),
+                area_fraction: 0.01,
+                bbox_px: [0, 0, 4, 4],
+            }),
+            ..Default::default()
+        };
+        // On the wall beside the hole (0.6 from its centre, 1.7 radii): no dodge with 1.5 radii,
+        // a dodge without the key; inside the hole, a dodge either way.
+        for (radii, x, dodged) in [(1.5, 0.6, false), (0.0, 0.6, true), (1.5, 0.3, true)] {
+            let (mut p, t) = passing(radii);
+            assert_eq!(
+                p.on_percept(t, &threat_at(t, x, 0.0), &state(t)),
+                dodged,
+                "radii {radii}, threat at {x}"
+            );
+        }
     }
 
     #[test]

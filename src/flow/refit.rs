@@ -28,7 +28,8 @@ pub struct Expansion {
 }
 
 /// Coarse scales tried, `MIN_SCALE + k * SCALE_STEP` for k in `0..=SCALE_STEPS`, with shifts
-/// every 2 px within `SHIFT_PX` of the one given; then, around the best, scales a quarter step
+/// every 2 px within `SHIFT_PX` of the one given (unless [`Images::searching`] says how far);
+/// then, around the best, scales a quarter step
 /// and shifts half a pixel apart.
 const MIN_SCALE: f64 = 0.9;
 const SCALE_STEP: f64 = 0.1;
@@ -69,6 +70,8 @@ pub struct Images<'a> {
     pub next: Gray<'a>,
     prev_smooth: Vec<u8>,
     next_smooth: Vec<u8>,
+    /// Half width of the coarse shift search around the start shift, pixels.
+    search_px: f64,
 }
 
 impl<'a> Images<'a> {
@@ -80,7 +83,14 @@ impl<'a> Images<'a> {
             next,
             prev_smooth: box5(prev),
             next_smooth: box5(next),
+            search_px: SHIFT_PX,
         })
+    }
+
+    /// The same frames with the coarse shift search `search_px` either way of the start shift
+    /// (8 px unless set).
+    pub fn searching(self, search_px: f64) -> Self {
+        Self { search_px, ..self }
     }
 }
 
@@ -188,7 +198,7 @@ fn search_region(img: &Images, pixels: &[usize], shift0_px: [f64; 2], truncate_a
         vec![1.0]
     };
     let sharp = (img.prev, img.next);
-    let hyps = all(smooth, &coarse, start, SHIFT_PX, 2.0);
+    let hyps = all(smooth, &coarse, start, img.search_px, 2.0);
     let (s0, t0, e0) = lowest(&hyps)?;
     let apart: Vec<_> = hyps
         .iter()
@@ -248,7 +258,10 @@ pub fn refit(prev: Gray, next: Gray, flow: &mut FlowField, cfg: &FlowConfig) -> 
         ..RefitStats::default()
     };
     // The smoothed frames only where there is something to refit (most frames have nothing).
-    let Some(images) = (!regions.is_empty()).then(|| Images::new(prev, next)).flatten() else {
+    let Some(images) = (!regions.is_empty())
+        .then(|| Images::new(prev, next).map(|i| i.searching(cfg.refit_search_px)))
+        .flatten()
+    else {
         return stats;
     };
     for region in regions.iter().take(cfg.refit_max_regions) {
@@ -347,20 +360,33 @@ mod tests {
         let (w, h) = (80, 60);
         let prev = scene(w, h, 40.0, 30.0, 10.0);
         let pixels = disc_pixels(w, h, 40.0, 30.0, 10.0);
+        // The fit and the best shift alone, searched from no motion `search_px` either way.
+        let fits = |next: &[u8], search_px: f64| {
+            let images = Images::new(gray(w, h, &prev), gray(w, h, next)).unwrap().searching(search_px);
+            (
+                fit(&images, &pixels, [0.0, 0.0]).unwrap(),
+                shift_residual(&images, &pixels, [0.0, 0.0]).unwrap(),
+            )
+        };
         // 15 % larger in the next frame, in place.
-        let grown = scene(w, h, 40.0, 30.0, 11.5);
-        let images = Images::new(gray(w, h, &prev), gray(w, h, &grown)).unwrap();
-        let e = fit(&images, &pixels, [0.0, 0.0]).unwrap();
-        let unscaled = shift_residual(&images, &pixels, [0.0, 0.0]).unwrap();
+        let (e, unscaled) = fits(&scene(w, h, 40.0, 30.0, 11.5), 8.0);
         assert!((e.scale - 1.15).abs() <= 0.026, "{e:?}");
         assert!(e.residual < 0.5 * unscaled, "a shift alone does not explain it: {e:?}, {unscaled}");
-        // The same size, 5 px to the right and 3 up, searched from no motion: a shift explains it.
-        let moved = scene(w, h, 45.0, 27.0, 10.0);
-        let images = Images::new(gray(w, h, &prev), gray(w, h, &moved)).unwrap();
-        let e = fit(&images, &pixels, [0.0, 0.0]).unwrap();
-        let unscaled = shift_residual(&images, &pixels, [0.0, 0.0]).unwrap();
+        // The same size, 5 px to the right and 3 up: a shift explains it.
+        let (e, unscaled) = fits(&scene(w, h, 45.0, 27.0, 10.0), 8.0);
         assert!((e.scale - 1.0).abs() <= 0.026 && e.shift_px == [5.0, -3.0], "{e:?}");
         assert!(e.residual < 1.0 && unscaled < 1.0, "{e:?}, {unscaled}");
+        // 14 px to the right and 2 down: beyond the 8 px search (as `Images::new` has it),
+        // within a 16 px one.
+        let far = scene(w, h, 54.0, 32.0, 10.0);
+        let default = Images::new(gray(w, h, &prev), gray(w, h, &far)).unwrap();
+        let e = fit(&default, &pixels, [0.0, 0.0]).unwrap();
+        assert!(e.shift_px[0] <= 10.0 && e.residual > 5.0, "out of reach: {e:?}");
+        let (e, _) = fits(&far, 16.0);
+        assert!(
+            (e.scale - 1.0).abs() <= 0.026 && e.shift_px == [14.0, 2.0] && e.residual < 1.0,
+            "{e:?}"
+        );
     }
 
     #[test]

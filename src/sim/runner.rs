@@ -270,7 +270,7 @@ pub fn run_recorded(
                         // camera frame; rotation as a gyro integrates it.
                         let ego = ego_between(prev, &frame);
                         if tracing::enabled!(tracing::Level::DEBUG) {
-                            debug_dynamic(&scene, prev, &frame, &flow, &intr, &ego, &cfg.detector);
+                            debug_dynamic(&scene, prev, &frame, &flow, &intr, &ego, cfg);
                             if let Method::MinNav { flow: kind, .. } = method {
                                 if kind != FlowKind::Oracle {
                                     debug_against_truth(&pair, &flow, &intr, &ego, cfg, kind);
@@ -765,16 +765,16 @@ fn debug_expansion(
 /// pixels, the largest with under 30 % of them (its box and mean sigma), and the largest with
 /// more (its mean sigma); and for each of at least `min_area_fraction` of the image an
 /// `expansion` line: its share of moving-object pixels, the flow's mean residual there, the
-/// motion `flow::refit::fit` finds (scale, shift, residual, distinctness) and the part of that
-/// shift no static point makes (`indep`, px).
+/// motion `flow::refit::fit` finds (scale, shift, residual, distinctness; shifts searched
+/// `search_px` either way, as `flow.refit_search_px` says) and the part of that shift no
+/// static point makes (`indep`, px).
 fn debug_residual_regions(
     scene: &Scene,
-    frame: &Frame,
-    next: &Frame,
+    (frame, next): (&Frame, &Frame),
     flow: &FlowField,
     residual: &[Option<f32>],
     ego: &EgoMotion,
-    cfg: &crate::config::DetectorConfig,
+    (cfg, search_px): (&crate::config::DetectorConfig, f64),
 ) {
     let (w, h) = (flow.width, flow.height);
     let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
@@ -790,7 +790,8 @@ fn debug_residual_regions(
     let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
     let images = (frame.channels == 1)
         .then(|| crate::flow::refit::Images::new(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image)))
-        .flatten();
+        .flatten()
+        .map(|i| i.searching(search_px));
     crate::perception::detector::for_each_region(&hot, w, h, |region| {
         let n = region.len();
         let (mut nd, mut sg, mut bb) = (0usize, 0.0f64, [usize::MAX, usize::MAX, 0, 0]);
@@ -830,18 +831,11 @@ fn debug_residual_regions(
 /// Debug log: how moving and static objects look to the detector (flow the static scene cannot
 /// explain, rad/s, and uncertainty; the excess stretch of `detector::looming`, 1/s), to tune
 /// its thresholds.
-fn debug_dynamic(
-    scene: &Scene,
-    frame: &Frame,
-    next: &Frame,
-    flow: &FlowField,
-    k: &Intrinsics,
-    ego: &EgoMotion,
-    cfg: &crate::config::DetectorConfig,
-) {
+fn debug_dynamic(scene: &Scene, frame: &Frame, next: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, config: &Config) {
+    let cfg = &config.detector;
     let residual =
         crate::flow::refit::photometric_residual(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image), flow);
-    debug_residual_regions(scene, frame, next, flow, &residual, ego, cfg);
+    debug_residual_regions(scene, (frame, next), flow, &residual, ego, (cfg, config.flow.refit_search_px));
     let mut resid = [Vec::new(), Vec::new()];
     let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
     let d = crate::perception::detector::derotated(flow, &ego.derotator(k, flow.dt_s));
