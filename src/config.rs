@@ -530,6 +530,11 @@ pub struct DodgeConfig {
     /// bearing, inside the hole (0, the value for configs written before the key: off).
     #[serde(default)]
     pub rim_radii: f64,
+    /// ... measured against the free region's outline (grown `rim_radii` times about the disc's
+    /// centre) instead of its largest inner disc (false, the value for configs written before
+    /// the key: the disc).
+    #[serde(default)]
+    pub rim_outline: bool,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -1207,6 +1212,7 @@ mod tests {
             "refit_",
             "retreat_when_cut",
             "rim_radii",
+            "rim_outline",
             "accumulate_frames",
             "baseline_frames",
             "oracle_for",
@@ -1228,7 +1234,7 @@ mod tests {
         assert!(!o.detector.ignore_leaving_view && !o.detector.track_every_blob);
         assert_eq!((o.detector.min_static_depth_m, o.detector.min_static_rejection), (0.0, 0.0));
         assert!(!o.detector.static_rejection_passing_only);
-        assert_eq!(o.dodge.rim_radii, 0.0);
+        assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);
         assert_eq!(o.flow.refit_search_px, 8.0);
         assert_eq!(o.free_space.baseline_frames, 1);

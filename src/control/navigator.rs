@@ -63,6 +63,43 @@ impl Phase {
     }
 }
 
+/// The free region an alignment aimed at, placed on the plane of what frames it (local NED,
+/// metres): its largest inner disc and its outline.
+#[derive(Clone, Debug, PartialEq)]
+struct Hole {
+    centre: Point3<f64>,
+    radius_m: f64,
+    outline: Vec<Point3<f64>>,
+}
+
+/// A hole being passed as the current view sees it, normalised image coordinates.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HoleView {
+    /// Centre and radius of the free region's largest inner disc.
+    pub centre: Vector2<f64>,
+    pub radius: f64,
+    /// The free region's outline (points behind the camera left out).
+    pub outline: Vec<Vector2<f64>>,
+}
+
+impl HoleView {
+    /// Whether `p` lies inside the outline grown `scale` times about the disc's centre (inside
+    /// the disc so grown where the outline has fewer than three points).
+    pub fn contains(&self, p: &Vector2<f64>, scale: f64) -> bool {
+        if self.outline.len() < 3 {
+            return (p - self.centre).norm() <= scale * self.radius;
+        }
+        // The point brought back toward the centre instead of the outline grown; even-odd rule.
+        let q = self.centre + (p - self.centre) / scale.max(1e-9);
+        let n = self.outline.len();
+        (0..n).fold(false, |inside, i| {
+            let (a, b) = (self.outline[i], self.outline[(i + 1) % n]);
+            let crosses = (a.y > q.y) != (b.y > q.y) && q.x < a.x + (q.y - a.y) / (b.y - a.y) * (b.x - a.x);
+            inside != crosses
+        })
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Navigator {
     cfg: NavigatorConfig,
@@ -75,8 +112,8 @@ pub struct Navigator {
     kept: Option<FreeSpace>,
     /// Depth of what framed the free region the last alignment aimed at.
     frame_depth_m: Option<f64>,
-    /// That free region as a disc on the frame's plane: centre (local NED) and radius, metres.
-    hole: Option<([f64; 3], f64)>,
+    /// That free region on the frame's plane.
+    hole: Option<Hole>,
     /// The last alignment was long: look again before forward (at most
     /// `align_max_rechecks` times running).
     recheck: bool,
@@ -143,13 +180,22 @@ impl Navigator {
     /// (the largest disc inside the free region the alignment aimed at, placed on the frame's
     /// plane from where it was found). None otherwise, and once the plane is at or behind
     /// the camera.
-    pub fn hole_in_view(&self, state: &VehicleState) -> Option<(Vector2<f64>, f64)> {
+    pub fn hole_in_view(&self, state: &VehicleState) -> Option<HoleView> {
         if !self.passing_frame() {
             return None;
         }
-        let (centre, radius_m) = self.hole?;
-        let c = state.pose().world_to_camera(&Point3::from(centre));
-        (c.z > 1e-3).then(|| (Vector2::new(c.x / c.z, c.y / c.z), radius_m / c.z))
+        let hole = self.hole.as_ref()?;
+        let pose = state.pose();
+        let seen = |p: &Point3<f64>| {
+            let c = pose.world_to_camera(p);
+            (c.z > 1e-3).then(|| (Vector2::new(c.x / c.z, c.y / c.z), c.z))
+        };
+        let (centre, z) = seen(&hole.centre)?;
+        Some(HoleView {
+            centre,
+            radius: hole.radius_m / z,
+            outline: hole.outline.iter().filter_map(|p| seen(p).map(|(n, _)| n)).collect(),
+        })
     }
 
     /// Whether a forward move through a near frame (a hole in a wall) is under way.
@@ -344,8 +390,23 @@ impl Navigator {
         // found it was small).
         self.hole = kept.as_ref().zip(self.frame_depth_m).map(|(f, d)| {
             let pose = state.pose();
-            let c = pose.position_ned_m + pose.camera_vec_to_world(&Vector3::new(f.centre.x * d, f.centre.y * d, d));
-            ([c.x, c.y, c.z], f.inner_radius_norm * d)
+            let on_plane = |n: Vector2<f64>| pose.position_ned_m + pose.camera_vec_to_world(&Vector3::new(n.x * d, n.y * d, d));
+            // The outline's pixels in normalised units, from the disc's two sizes.
+            let per_px = (f.inner_radius_px > 0.0).then(|| f.inner_radius_norm / f.inner_radius_px);
+            let outline = per_px.map_or(Vec::new(), |s| {
+                f.contour
+                    .iter()
+                    .map(|p| {
+                        let px = Vector2::new(f64::from(p[0]) + 0.5 - f.centre_px[0], f64::from(p[1]) + 0.5 - f.centre_px[1]);
+                        on_plane(f.centre + px * s)
+                    })
+                    .collect()
+            });
+            Hole {
+                centre: on_plane(f.centre),
+                radius_m: f.inner_radius_norm * d,
+                outline,
+            }
         });
         let size = kept.as_ref().map_or(1.0, |f| (2.0 * f.inner_radius_norm).max(1e-3));
         let distance = kept
@@ -676,6 +737,8 @@ mod tests {
         while t < 6.0 && !matches!(nav.phase(), Phase::Forward { .. }) {
             let mut f = free_at(t, 0.0, 0.0);
             f.boundary_depth_m = Some(depth);
+            f.centre_px = [0.5, 0.5];
+            f.contour = vec![[-20, -20], [20, -20], [20, 20], [-20, 20]];
             assert_eq!(nav.hole_in_view(&state(t, 0.0)), None, "not passing yet: {:?}", nav.phase());
             nav.step(t, &state(t, 0.0), Some(&f));
             t += 0.02;
@@ -686,9 +749,26 @@ mod tests {
         let mut moved = state(t, 0.0);
         moved.position_ned_m.x += 0.6;
         moved.position_ned_m.y += 0.1;
-        let (c, r) = nav.hole_in_view(&moved).expect("in view");
+        let view = nav.hole_in_view(&moved).expect("in view");
+        let (c, r) = (view.centre, view.radius);
         assert!((c - Vector2::new(-0.1 / 0.6, 0.0)).norm() < 1e-9, "{c:?}");
         assert!((r - 0.35 * depth / 0.6).abs() < 1e-9, "{r}");
+        // The outline (a square of half side 2 x 10 px, 0.7 normalised, around the disc when
+        // found) is twice as large too, and about the same centre.
+        let corners = [[-1.4, -1.4], [1.4, -1.4], [1.4, 1.4], [-1.4, 1.4]];
+        assert_eq!(view.outline.len(), 4);
+        for (o, k) in view.outline.iter().zip(corners) {
+            assert!((o - c - Vector2::new(k[0], k[1])).norm() < 1e-9, "{o:?} against {k:?}");
+        }
+        // Inside the outline but outside the disc; outside both; and with the outline grown.
+        assert!(view.contains(&(c + Vector2::new(1.2, 1.2)), 1.0));
+        assert!(!view.contains(&(c + Vector2::new(1.6, 0.0)), 1.0));
+        assert!(view.contains(&(c + Vector2::new(1.6, 0.0)), 1.2));
+        let disc = HoleView {
+            outline: vec![],
+            ..view.clone()
+        };
+        assert!(!disc.contains(&(c + Vector2::new(1.2, 1.2)), 1.0) && disc.contains(&(c + Vector2::new(0.6, 0.0)), 1.0));
         // Past the plane: nothing in view.
         moved.position_ned_m.x += 0.7;
         assert_eq!(nav.hole_in_view(&moved), None);

@@ -4,7 +4,7 @@
 //! Pure: no I/O, no clock; `now` is passed in.
 
 use super::dodge::{DodgePlanner, Surroundings};
-use super::navigator::{Navigator, Phase};
+use super::navigator::{HoleView, Navigator, Phase};
 use super::supervisor::{Decision, Supervisor};
 use super::{Geofence, Goal, VehicleState};
 use crate::baseline::DepthPlanner;
@@ -295,8 +295,12 @@ impl Pilot {
                 Planner::Depth(_) => (None, None),
             };
             // Passing a hole with `rim_radii`: a threat well outside the hole is its rim.
-            let radii = self.dodge.config().rim_radii;
-            if radii > 0.0 && hole.is_some_and(|(c, r)| (th.centre - c).norm() > radii * r) {
+            let (radii, outline) = (self.dodge.config().rim_radii, self.dodge.config().rim_outline);
+            let on_rim = |h: &HoleView| match outline {
+                true => !h.contains(&th.centre, radii),
+                false => (th.centre - h.centre).norm() > radii * h.radius,
+            };
+            if radii > 0.0 && hole.as_ref().is_some_and(on_rim) {
                 tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, ?hole, "threat on the rim of the hole being passed: not dodged");
             } else {
                 let before = self.dodge.count;
@@ -447,13 +451,14 @@ mod tests {
             area_fraction: 0.2,
             inner_radius_px: 30.0,
             inner_radius_norm: 0.35,
-            contour: vec![],
+            contour: vec![[20, 0], [140, 0], [140, 120], [20, 120]],
             threshold_px: 1.0,
             boundary_depth_m: Some(1.2),
         };
-        let passing = |radii: f64| {
+        let passing = |radii: f64, outline: bool| {
             let mut cfg = Config::default_config();
             cfg.dodge.rim_radii = radii;
+            cfg.dodge.rim_outline = outline;
             let mut p = pilot_with(&cfg);
             let mut t = 0.0;
             while t < 10.0 && !matches!(p.phase(), Some(Phase::Forward { .. })) {
@@ -486,12 +491,21 @@ mod tests {
         };
         // On the wall beside the hole (0.6 from its centre, 1.7 radii): no dodge with 1.5 radii,
         // a dodge without the key; inside the hole, a dodge either way.
-        for (radii, x, dodged) in [(1.5, 0.6, false), (0.0, 0.6, true), (1.5, 0.3, true)] {
-            let (mut p, t) = passing(radii);
+        // The region's outline is a square of half side 60 px (0.7) about it: with
+        // `rim_outline` the threat at 0.6 is inside, and one at 0.8 is outside.
+        let cases = [
+            (1.5, false, 0.6, false),
+            (0.0, false, 0.6, true),
+            (1.5, false, 0.3, true),
+            (1.0, true, 0.6, true),
+            (1.0, true, 0.8, false),
+        ];
+        for (radii, outline, x, dodged) in cases {
+            let (mut p, t) = passing(radii, outline);
             assert_eq!(
                 p.on_percept(t, &threat_at(t, x, 0.0), &state(t)),
                 dodged,
-                "radii {radii}, threat at {x}"
+                "radii {radii}, outline {outline}, threat at {x}"
             );
         }
     }
