@@ -83,11 +83,16 @@ pub struct HoleView {
 }
 
 impl HoleView {
-    /// Whether `p` lies inside the outline grown `scale` times about the disc's centre (inside
-    /// the disc so grown where the outline has fewer than three points).
+    /// Whether `p` lies inside the disc grown `scale` times.
+    pub fn in_disc(&self, p: &Vector2<f64>, scale: f64) -> bool {
+        (p - self.centre).norm() <= scale * self.radius
+    }
+
+    /// Whether `p` lies inside the outline grown `scale` times about the disc's centre
+    /// ([`HoleView::in_disc`] where the outline has fewer than three points).
     pub fn contains(&self, p: &Vector2<f64>, scale: f64) -> bool {
         if self.outline.len() < 3 {
-            return (p - self.centre).norm() <= scale * self.radius;
+            return self.in_disc(p, scale);
         }
         // The point brought back toward the centre instead of the outline grown; even-odd rule.
         let q = self.centre + (p - self.centre) / scale.max(1e-9);
@@ -176,10 +181,9 @@ impl Navigator {
     }
 
     /// In a forward move through a near frame (a hole in a wall), the hole as the current view
-    /// sees it: its centre in normalised image coordinates and its radius in normalised units
-    /// (the largest disc inside the free region the alignment aimed at, placed on the frame's
-    /// plane from where it was found). None otherwise, and once the plane is at or behind
-    /// the camera.
+    /// sees it: the free region the alignment aimed at (its largest inner disc and its outline),
+    /// placed on the frame's plane from where it was found. None otherwise, and once the
+    /// disc's centre is at or behind the camera.
     pub fn hole_in_view(&self, state: &VehicleState) -> Option<HoleView> {
         if !self.passing_frame() {
             return None;

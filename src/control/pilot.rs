@@ -298,7 +298,7 @@ impl Pilot {
             let (radii, outline) = (self.dodge.config().rim_radii, self.dodge.config().rim_outline);
             let on_rim = |h: &HoleView| match outline {
                 true => !h.contains(&th.centre, radii),
-                false => (th.centre - h.centre).norm() > radii * h.radius,
+                false => !h.in_disc(&th.centre, radii),
             };
             if radii > 0.0 && hole.as_ref().is_some_and(on_rim) {
                 tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, ?hole, "threat on the rim of the hole being passed: not dodged");

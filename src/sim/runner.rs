@@ -766,16 +766,18 @@ fn debug_expansion(
 /// more (its mean sigma); and for each of at least `min_area_fraction` of the image an
 /// `expansion` line: its share of moving-object pixels, the flow's mean residual there, the
 /// motion `flow::refit::fit` finds (scale, shift, residual, distinctness; shifts searched
-/// `search_px` either way, as `flow.refit_search_px` says) and the part of that shift no
+/// as far as `flow.refit_search_px` says) and the part of that shift no
 /// static point makes (`indep`, px).
 fn debug_residual_regions(
     scene: &Scene,
-    (frame, next): (&Frame, &Frame),
+    frame: &Frame,
+    next: &Frame,
     flow: &FlowField,
     residual: &[Option<f32>],
     ego: &EgoMotion,
-    (cfg, search_px): (&crate::config::DetectorConfig, f64),
+    config: &Config,
 ) {
+    let cfg = &config.detector;
     let (w, h) = (flow.width, flow.height);
     let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
     let hot: Vec<bool> = (0..w * h)
@@ -791,7 +793,7 @@ fn debug_residual_regions(
     let images = (frame.channels == 1)
         .then(|| crate::flow::refit::Images::new(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image)))
         .flatten()
-        .map(|i| i.searching(search_px));
+        .map(|i| i.searching(config.flow.refit_search_px));
     crate::perception::detector::for_each_region(&hot, w, h, |region| {
         let n = region.len();
         let (mut nd, mut sg, mut bb) = (0usize, 0.0f64, [usize::MAX, usize::MAX, 0, 0]);
@@ -835,7 +837,7 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, next: &Frame, flow: &FlowField, k
     let cfg = &config.detector;
     let residual =
         crate::flow::refit::photometric_residual(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image), flow);
-    debug_residual_regions(scene, (frame, next), flow, &residual, ego, (cfg, config.flow.refit_search_px));
+    debug_residual_regions(scene, frame, next, flow, &residual, ego, config);
     let mut resid = [Vec::new(), Vec::new()];
     let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
     let d = crate::perception::detector::derotated(flow, &ego.derotator(k, flow.dt_s));
