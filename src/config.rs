@@ -727,6 +727,19 @@ impl Config {
         if !self.sim.oracle_for.is_empty() {
             return Err("sim.oracle_for is the simulator's ablation: it needs the renderer's true flow. Fix: set it to []".into());
         }
+        let d = &self.detector;
+        let rejections = [
+            ("detector", Some(d.min_static_rejection)),
+            ("detector.oracle", d.oracle.as_ref().and_then(|o| o.min_static_rejection)),
+            ("detector.dis", d.dis.as_ref().and_then(|o| o.min_static_rejection)),
+            ("detector.farneback", d.farneback.as_ref().and_then(|o| o.min_static_rejection)),
+            ("detector.onnx", d.onnx.as_ref().and_then(|o| o.min_static_rejection)),
+        ];
+        if let Some((section, v)) = rejections.iter().find_map(|(s, v)| v.filter(|v| *v > 0.0).map(|v| (s, v))) {
+            return Err(format!(
+                "[{section}] min_static_rejection = {v} needs the two frames each flow field runs between, which only the simulator hands the detector (onboard and in replay it gets the flow alone). Fix: set it to 0"
+            ));
+        }
         Ok(())
     }
 
@@ -1256,6 +1269,19 @@ mod tests {
         c.sim.oracle_for = vec![PerceptionPart::Detector];
         let e = c.simulator_only_keys().unwrap_err();
         assert!(e.contains("sim.oracle_for") && e.contains("[]"), "{e}");
+        c.sim.oracle_for.clear();
+        c.detector.min_static_rejection = 1.5;
+        let e = c.simulator_only_keys().unwrap_err();
+        assert!(
+            e.contains("[detector] min_static_rejection = 1.5") && e.contains("set it to 0"),
+            "{e}"
+        );
+        // Set for one flow source only, it is named there.
+        let onnx =
+            include_str!("../config/default.toml").replace("[memory]  ", "[detector.onnx]\nmin_static_rejection = 2.0\n\n[memory]  ");
+        let c = Config::from_toml_str(&onnx, "x.toml").unwrap();
+        let e = c.simulator_only_keys().unwrap_err();
+        assert!(e.contains("[detector.onnx] min_static_rejection = 2"), "{e}");
         let bad = include_str!("../config/default.toml").replace("oracle_for = []", "oracle_for = [\"detectr\"]");
         let e = Config::from_toml_str(&bad, "x.toml").unwrap_err().to_string();
         assert!(e.contains("detectr") && e.contains("free_space"), "{e}");

@@ -84,6 +84,12 @@ fn a_recorded_flight_replays_with_identical_decisions_and_survives_cuts() {
     assert!(diff.decisions_differing > 0 && !diff.same_config);
     assert!(first.offset > 0 && first.offset < bytes.len() as u64);
 
+    // A key only the simulator implements is refused, naming the key and its fix.
+    let mut sim_only = cfg.clone();
+    sim_only.detector.min_static_rejection = 2.0;
+    let e = replay(&rec, &sim_only, None).unwrap_err().to_string();
+    assert!(e.contains("min_static_rejection = 2") && e.contains("set it to 0"), "{e}");
+
     // Cut at random offsets: replay reads up to the cut, and what it replays still matches.
     let mut rng = Rng::new(11);
     let mut cuts: Vec<usize> = (0..4).map(|_| 64 + rng.index(bytes.len() - 64)).collect();

@@ -17,6 +17,8 @@ use crate::config::FlowConfig;
 /// The best scale and shift for one region, and how well they explain it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Expansion {
+    /// The point the scale is about: the centroid of the pixels compared (pixels).
+    pub centre_px: [f64; 2],
     pub scale: f64,
     pub shift_px: [f64; 2],
     /// Mean absolute grey-level difference of the region's pixels at the best scale and shift.
@@ -121,8 +123,8 @@ fn box5(img: Gray) -> Vec<u8> {
     out.into_iter().map(|p| p as u8).collect()
 }
 
-/// [`Expansion`] of the region `pixels` (indices into the first frame, row major) about its
-/// centroid, shifts searched around `shift0_px`: coarse on the smoothed frames, fine on the
+/// [`Expansion`] of the region `pixels` (indices into the first frame, row major) about the
+/// centroid of the pixels compared (at most `MAX_PIXELS` of them, evenly spaced), shifts searched around `shift0_px`: coarse on the smoothed frames, fine on the
 /// frames as they are. None for an empty region, a pixel outside the image, or where no
 /// hypothesis keeps the region in view.
 pub fn fit(img: &Images, pixels: &[usize], shift0_px: [f64; 2]) -> Option<Expansion> {
@@ -213,6 +215,7 @@ fn search_region(img: &Images, pixels: &[usize], shift0_px: [f64; 2], truncate_a
     };
     let (scale, shift_px, residual) = search(sharp, &fine, t0, 2.0, 0.5)?;
     Some(Expansion {
+        centre_px: [cx, cy],
         scale,
         shift_px,
         residual,
@@ -273,19 +276,23 @@ pub fn refit(prev: Gray, next: Gray, flow: &mut FlowField, cfg: &FlowConfig) -> 
         if e.residual > cfg.refit_max_residual.min(cfg.refit_max_residual_ratio * before) || e.distinctness < cfg.refit_min_distinctness {
             continue;
         }
-        let (cx, cy) = (
-            region.iter().map(|&i| (i % w) as f64).sum::<f64>() / m,
-            region.iter().map(|&i| (i / w) as f64).sum::<f64>() / m,
-        );
-        for &i in region {
-            let (x, y) = ((i % w) as f64, (i / w) as f64);
-            flow.u[i] = ((e.scale - 1.0) * (x - cx) + e.shift_px[0]) as f32;
-            flow.v[i] = ((e.scale - 1.0) * (y - cy) + e.shift_px[1]) as f32;
-        }
+        apply(&e, region, flow);
         stats.refit += 1;
         stats.pixels += region.len();
     }
     stats
+}
+
+/// Writes the motion `e` into `flow` over `pixels`: each carried to
+/// `c + scale (x - c) + shift` with `c` the centre the fit scaled about.
+fn apply(e: &Expansion, pixels: &[usize], flow: &mut FlowField) {
+    let w = flow.width;
+    let [cx, cy] = e.centre_px;
+    for &i in pixels {
+        let (x, y) = ((i % w) as f64, (i / w) as f64);
+        flow.u[i] = ((e.scale - 1.0) * (x - cx) + e.shift_px[0]) as f32;
+        flow.v[i] = ((e.scale - 1.0) * (y - cy) + e.shift_px[1]) as f32;
+    }
 }
 
 /// An estimator whose flow is [`refit`] where the images say it is wrong.
@@ -371,6 +378,17 @@ mod tests {
         // 15 % larger in the next frame, in place.
         let (e, unscaled) = fits(&scene(w, h, 40.0, 30.0, 11.5), 8.0);
         assert!((e.scale - 1.15).abs() <= 0.026, "{e:?}");
+        // About the disc's centre (every other of its 317 pixels compared).
+        assert!(e.centre_px.iter().zip([40.0, 30.0]).all(|(c, t)| (c - t).abs() < 0.2), "{e:?}");
+        // The flow written for it carries each pixel where the fit does.
+        let mut flow = FlowField::uniform(w, h, 0.05, 0.05, (0.0, 0.0), 1.0);
+        apply(&e, &pixels, &mut flow);
+        for &i in &pixels {
+            let (x, y) = ((i % w) as f64, (i / w) as f64);
+            let to = [x + f64::from(flow.u[i]), y + f64::from(flow.v[i])];
+            let want = [0, 1].map(|k| e.centre_px[k] + e.scale * ([x, y][k] - e.centre_px[k]) + e.shift_px[k]);
+            assert!((to[0] - want[0]).abs() < 1e-4 && (to[1] - want[1]).abs() < 1e-4);
+        }
         assert!(e.residual < 0.5 * unscaled, "a shift alone does not explain it: {e:?}, {unscaled}");
         // The same size, 5 px to the right and 3 up: a shift explains it.
         let (e, unscaled) = fits(&scene(w, h, 45.0, 27.0, 10.0), 8.0);

@@ -81,6 +81,8 @@ pub enum ReplayError {
     NoSetup { path: String },
     #[error("{path}: the `pilot` metadata record is not valid: {message}")]
     BadSetup { path: String, message: String },
+    #[error("{path} cannot be replayed with this config: {message}")]
+    BadConfig { path: String, message: String },
     #[error(
         "{path} records the depth baseline, which plans on rendered metric depth that is not recorded: only MinNav flights can be replayed"
     )]
@@ -164,9 +166,9 @@ pub fn replay(rec: &Recording, cfg: &Config, out: Option<&RecordHandle>) -> Resu
         Method::MinNav { flow, explore } => (flow, explore),
         Method::DepthBaseline => return Err(ReplayError::DepthBaseline { path: rec.path.clone() }),
     };
-    cfg.simulator_only_keys().map_err(|message| ReplayError::BadSetup {
+    cfg.simulator_only_keys().map_err(|message| ReplayError::BadConfig {
         path: rec.path.clone(),
-        message: format!("the replay config: {message}"),
+        message,
     })?;
     let recorded_config = metadata.get("minnav").and_then(|m| m.get("config"));
     let mut report = ReplayReport {
@@ -346,13 +348,13 @@ pub fn recorded_config(rec: &Recording) -> Result<Config, ReplayError> {
     let text = metadata
         .get("minnav")
         .and_then(|m| m.get("config"))
-        .ok_or_else(|| ReplayError::BadSetup {
+        .ok_or_else(|| ReplayError::BadConfig {
             path: rec.path.clone(),
-            message: "the `minnav` metadata record has no config; pass one with --config".into(),
+            message: "its `minnav` metadata record has no config. Fix: pass one with --config".into(),
         })?;
-    Config::from_toml_str(text, &format!("{} (recorded config)", rec.path)).map_err(|e| ReplayError::BadSetup {
+    Config::from_toml_str(text, &format!("{} (recorded config)", rec.path)).map_err(|e| ReplayError::BadConfig {
         path: rec.path.clone(),
-        message: format!("{e}; pass one with --config"),
+        message: format!("{e}; or pass another with --config"),
     })
 }
 
