@@ -16,7 +16,13 @@ it (centroid and shift within T px: an object keeps moving the way it moved).
         --config F > s6.log 2>&1
     scripts/refit-regions.py s*.log
 
-Logs are pooled; `--size WxH` is the perception image (320x240 unless given).
+Logs are pooled; `--size WxH` is the perception image (320x240 unless given), `--dt` the
+frame interval (0.05 s unless given).
+
+With `--sigma` it reads the `sigma region` lines instead (`debug_sigma_regions`: regions of
+pixels whose sigma is over 1 or 1.5 times the frame's own 99th percentile) and counts, for
+gates on their median sigma and size, those of either kind, and those with a region that passes
+the same gates within 15 px of their centroid in the next frame: a cue on sigma alone.
 """
 import argparse
 import collections
@@ -27,13 +33,13 @@ ANSI = re.compile(r"\x1b\[[0-9;]*m")
 FIELD = re.compile(r"\b(\w+)=([-+\d.eE]+|NaN|inf)")
 
 
-def regions(paths, w, h):
+def regions(paths, w, h, marker=" expansion "):
     out = []
     for path in paths:
         with open(path, errors="replace") as f:
             for line in f:
                 line = ANSI.sub("", line)
-                if " expansion " not in line:
+                if marker not in line:
                     continue
                 r = {k: float(v) for k, v in FIELD.findall(line)}
                 r["log"] = path
@@ -43,13 +49,45 @@ def regions(paths, w, h):
     return out
 
 
+def sigma_gates(rows, step):
+    if not rows:
+        raise SystemExit("no `sigma region` lines: run minnav sim with RUST_LOG=minnav::sim::runner=debug")
+    by_frame = collections.defaultdict(list)
+    for r in rows:
+        by_frame[(r["log"], r["frame"], r["times"])].append(r)
+    print("times(x p99) sigma_p50>= n>= | moving static | kept next frame (15 px): moving static")
+    for times in (1.0, 1.5):
+        for S in (0.0, 1.0, 1.5, 2.0):
+            for N in (39, 150):
+
+                def ok(r):
+                    return r["times"] == times and r["sigma_p50"] >= S and r["n"] >= N
+
+                passed = [r for r in rows if ok(r)]
+                chained = [
+                    r
+                    for r in passed
+                    if any(
+                        ok(q) and math.hypot(q["cx"] - r["cx"], q["cy"] - r["cy"]) <= 15
+                        for q in by_frame[(r["log"], r["frame"] + step, times)]
+                    )
+                ]
+                pm = sum(r["share"] >= 0.3 for r in passed)
+                cm = sum(r["share"] >= 0.3 for r in chained)
+                print(f"{times:>3} {S:>4} {N:>4} | {pm:>4} {len(passed) - pm:>5} | {cm:>4} {len(chained) - cm:>5}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("logs", nargs="+")
     ap.add_argument("--size", default="320x240")
     ap.add_argument("--dt", type=float, default=0.05, help="frame interval, s")
+    ap.add_argument("--sigma", action="store_true", help="the `sigma region` lines instead")
     args = ap.parse_args()
     w, h = (int(v) for v in args.size.split("x"))
+    if args.sigma:
+        sigma_gates(regions(args.logs, w, h, " sigma region "), round(args.dt * 1000))
+        return
     rows = regions(args.logs, w, h)
     if not rows:
         raise SystemExit("no `expansion` lines: run minnav sim with RUST_LOG=minnav::sim::runner=debug")

@@ -833,11 +833,63 @@ fn debug_residual_regions(
 /// Debug log: how moving and static objects look to the detector (flow the static scene cannot
 /// explain, rad/s, and uncertainty; the excess stretch of `detector::looming`, 1/s), to tune
 /// its thresholds.
+/// Debug log: the 8-connected regions (off the detector's border, of at least
+/// `min_area_fraction` of the image) of pixels whose sigma is over `times` the frame's own 99th
+/// percentile of sigma, for `times` 1 and 1.5: a `sigma region` line each with its share of
+/// moving-object pixels, centroid, median sigma and mean flow length (px). A cue on sigma
+/// alone would look at these.
+fn debug_sigma_regions(scene: &Scene, frame: &Frame, flow: &FlowField, config: &Config) {
+    let cfg = &config.detector;
+    let (w, h) = (flow.width, flow.height);
+    let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
+    let inside = |i: usize| {
+        let (c, r) = (i % w, i / w);
+        c >= border && r >= border && c + border < w && r + border < h
+    };
+    let mut all: Vec<f32> = (0..w * h).filter(|&i| inside(i)).map(|i| flow.sigma(i)).collect();
+    all.sort_by(f32::total_cmp);
+    let Some(&p99) = all.get(all.len() * 99 / 100) else {
+        return;
+    };
+    let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
+    for times in [1.0f32, 1.5] {
+        let hot: Vec<bool> = (0..w * h).map(|i| inside(i) && flow.sigma(i) > times * p99).collect();
+        crate::perception::detector::for_each_region(&hot, w, h, |region| {
+            if region.len() < min_px {
+                return;
+            }
+            let m = region.len() as f64;
+            let moving = region
+                .iter()
+                .filter(|&&i| {
+                    let o = frame.object[i];
+                    o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic
+                })
+                .count();
+            let mut sig: Vec<f32> = region.iter().map(|&i| flow.sigma(i)).collect();
+            sig.sort_by(f32::total_cmp);
+            tracing::debug!(
+                t = frame.t,
+                times,
+                p99,
+                n = region.len(),
+                share = moving as f64 / m,
+                cx = region.iter().map(|&i| (i % w) as f64).sum::<f64>() / m,
+                cy = region.iter().map(|&i| (i / w) as f64).sum::<f64>() / m,
+                sigma_p50 = sig[sig.len() / 2],
+                flow_px = region.iter().map(|&i| f64::from(flow.u[i].hypot(flow.v[i]))).sum::<f64>() / m,
+                "sigma region"
+            );
+        });
+    }
+}
+
 fn debug_dynamic(scene: &Scene, frame: &Frame, next: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, config: &Config) {
     let cfg = &config.detector;
     let residual =
         crate::flow::refit::photometric_residual(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image), flow);
     debug_residual_regions(scene, frame, next, flow, &residual, ego, config);
+    debug_sigma_regions(scene, frame, flow, config);
     let mut resid = [Vec::new(), Vec::new()];
     let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
     let d = crate::perception::detector::derotated(flow, &ego.derotator(k, flow.dt_s));
