@@ -290,15 +290,20 @@ impl Pilot {
             self.blocked_sectors = percept.blocked_sectors;
         }
         if let Some(th) = &percept.threat {
+            // Passing a hole with `rim_radii`: a threat well outside the hole is its rim. The
+            // hole is projected only where the key or the debug lines use it.
+            let (radii, outline) = (self.dodge.config().rim_radii, self.dodge.config().rim_outline);
+            let want_hole = radii > 0.0 || tracing::enabled!(tracing::Level::DEBUG);
             let (frame_ahead_m, hole) = match &self.planner {
-                Planner::MinNav(n) => (n.frame_ahead_m(state), n.hole_in_view(state)),
+                Planner::MinNav(n) => (n.frame_ahead_m(state), want_hole.then(|| n.hole_in_view(state)).flatten()),
                 Planner::Depth(_) => (None, None),
             };
-            // Passing a hole with `rim_radii`: a threat well outside the hole is its rim.
-            let (radii, outline) = (self.dodge.config().rim_radii, self.dodge.config().rim_outline);
-            let on_rim = |h: &HoleView| match outline {
-                true => !h.contains(&th.centre, radii),
-                false => !h.in_disc(&th.centre, radii),
+            let on_rim = |h: &HoleView| {
+                if outline {
+                    !h.contains(&th.centre, radii)
+                } else {
+                    !h.in_disc(&th.centre, radii)
+                }
             };
             if radii > 0.0 && hole.as_ref().is_some_and(on_rim) {
                 tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, ?hole, "threat on the rim of the hole being passed: not dodged");

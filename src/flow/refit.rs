@@ -31,8 +31,7 @@ pub struct Expansion {
 
 /// Coarse scales tried, `MIN_SCALE + k * SCALE_STEP` for k in `0..=SCALE_STEPS`, with shifts
 /// every 2 px within `SHIFT_PX` of the one given (unless [`Images::searching`] says how far);
-/// then, around the best, scales a quarter step
-/// and shifts half a pixel apart.
+/// then, around the best, scales a quarter step and shifts half a pixel apart.
 const MIN_SCALE: f64 = 0.9;
 const SCALE_STEP: f64 = 0.1;
 const SCALE_STEPS: i32 = 6;
@@ -124,8 +123,8 @@ fn box5(img: Gray) -> Vec<u8> {
 }
 
 /// [`Expansion`] of the region `pixels` (indices into the first frame, row major) about the
-/// centroid of the pixels compared (at most `MAX_PIXELS` of them, evenly spaced), shifts searched around `shift0_px`: coarse on the smoothed frames, fine on the
-/// frames as they are. None for an empty region, a pixel outside the image, or where no
+/// centroid of the pixels compared (at most `MAX_PIXELS` of them, evenly spaced), shifts
+/// searched around `shift0_px`: coarse on the smoothed frames, fine on the frames as they are. None for an empty region, a pixel outside the image, or where no
 /// hypothesis keeps the region in view.
 pub fn fit(img: &Images, pixels: &[usize], shift0_px: [f64; 2]) -> Option<Expansion> {
     search_region(img, pixels, shift0_px, f32::INFINITY, true)

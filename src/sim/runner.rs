@@ -597,8 +597,7 @@ fn debug_near_points(scene: &Scene, prev: &Frame, truth: &TrueFlow, flow: &FlowF
             (px.y.max(0.0) as usize).min(k.height - 1),
         );
         let i = r * k.width + c;
-        let o = prev.object[i];
-        if o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic {
+        if on_moving(scene, prev, i) {
             dynamic += 1;
         } else if (prev.depth[i] as f64 - pc.z).abs() <= 0.3 {
             real += 1;
@@ -643,8 +642,9 @@ fn debug_blobs(
     cfg: &crate::config::DetectorConfig,
 ) {
     let w = flow.width;
-    let dynamic = |f: &Frame, i: usize| f.object[i] != u16::MAX && scene.objects[f.object[i] as usize].category == Category::Dynamic;
-    let any_dyn = (0..w * flow.height).filter(|&i| dynamic(prev, i) || dynamic(frame, i)).count();
+    let any_dyn = (0..w * flow.height)
+        .filter(|&i| on_moving(scene, prev, i) || on_moving(scene, frame, i))
+        .count();
     let rot = ego.derotator(k, flow.dt_s);
     let tr = ego.velocity_cam_m_s * flow.dt_s;
     // Every blob, those `min_static_rejection` leaves out too.
@@ -683,7 +683,7 @@ fn debug_blobs(
         );
         let dyn_px = (r0..r1)
             .flat_map(|r| (c0..c1).map(move |c| r * w + c))
-            .filter(|&i| dynamic(prev, i) || dynamic(frame, i))
+            .filter(|&i| on_moving(scene, prev, i) || on_moving(scene, frame, i))
             .count();
         tracing::debug!(
             t = flow.t,
@@ -705,6 +705,21 @@ fn debug_blobs(
             any_dyn,
             "blob"
         );
+    }
+}
+
+/// Whether pixel `i` of `frame` shows a moving object (debug logs).
+fn on_moving(scene: &Scene, frame: &Frame, i: usize) -> bool {
+    let o = frame.object[i];
+    o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic
+}
+
+/// Whether pixel `i` of a `w` x `h` image lies off the detector's ignored border (debug logs).
+fn off_border(cfg: &crate::config::DetectorConfig, w: usize, h: usize) -> impl Fn(usize) -> bool {
+    let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
+    move |i| {
+        let (c, r) = (i % w, i / w);
+        c >= border && r >= border && c + border < w && r + border < h
     }
 }
 
@@ -779,13 +794,9 @@ fn debug_residual_regions(
 ) {
     let cfg = &config.detector;
     let (w, h) = (flow.width, flow.height);
-    let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
+    let inside = off_border(cfg, w, h);
     let hot: Vec<bool> = (0..w * h)
-        .map(|i| {
-            let (c, r) = (i % w, i / w);
-            let inside = c >= border && r >= border && c + border < w && r + border < h;
-            inside && flow.sigma(i) > cfg.min_sigma_px as f32 && residual[i].is_some_and(|e| e > 50.0)
-        })
+        .map(|i| inside(i) && flow.sigma(i) > cfg.min_sigma_px as f32 && residual[i].is_some_and(|e| e > 50.0))
         .collect();
     let (mut best, mut best_dyn, mut best_static) = (0usize, 0.0f64, 0usize);
     let (mut static_bb, mut static_sigma, mut best_ball, mut ball_sigma) = ([0usize; 4], 0.0f64, 0usize, 0.0f64);
@@ -800,8 +811,7 @@ fn debug_residual_regions(
         for &i in region {
             sg += f64::from(flow.sigma(i));
             bb = [bb[0].min(i % w), bb[1].min(i / w), bb[2].max(i % w), bb[3].max(i / w)];
-            let o = frame.object[i];
-            nd += usize::from(o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic);
+            nd += usize::from(on_moving(scene, frame, i));
         }
         let share = nd as f64 / n as f64;
         if let Some(im) = images.as_ref().filter(|_| n >= min_px) {
@@ -830,9 +840,6 @@ fn debug_residual_regions(
     );
 }
 
-/// Debug log: how moving and static objects look to the detector (flow the static scene cannot
-/// explain, rad/s, and uncertainty; the excess stretch of `detector::looming`, 1/s), to tune
-/// its thresholds.
 /// Debug log: the 8-connected regions (off the detector's border, of at least
 /// `min_area_fraction` of the image) of pixels whose sigma is over `times` the frame's own 99th
 /// percentile of sigma, for `times` 1 and 1.5: a `sigma region` line each with its share of
@@ -841,11 +848,7 @@ fn debug_residual_regions(
 fn debug_sigma_regions(scene: &Scene, frame: &Frame, flow: &FlowField, config: &Config) {
     let cfg = &config.detector;
     let (w, h) = (flow.width, flow.height);
-    let border = (cfg.ignore_border_fraction * w as f64).round() as usize;
-    let inside = |i: usize| {
-        let (c, r) = (i % w, i / w);
-        c >= border && r >= border && c + border < w && r + border < h
-    };
+    let inside = off_border(cfg, w, h);
     let mut all: Vec<f32> = (0..w * h).filter(|&i| inside(i)).map(|i| flow.sigma(i)).collect();
     all.sort_by(f32::total_cmp);
     let Some(&p99) = all.get(all.len() * 99 / 100) else {
@@ -859,13 +862,7 @@ fn debug_sigma_regions(scene: &Scene, frame: &Frame, flow: &FlowField, config: &
                 return;
             }
             let m = region.len() as f64;
-            let moving = region
-                .iter()
-                .filter(|&&i| {
-                    let o = frame.object[i];
-                    o != u16::MAX && scene.objects[o as usize].category == Category::Dynamic
-                })
-                .count();
+            let moving = region.iter().filter(|&&i| on_moving(scene, frame, i)).count();
             let mut sig: Vec<f32> = region.iter().map(|&i| flow.sigma(i)).collect();
             sig.sort_by(f32::total_cmp);
             tracing::debug!(
@@ -884,6 +881,9 @@ fn debug_sigma_regions(scene: &Scene, frame: &Frame, flow: &FlowField, config: &
     }
 }
 
+/// Debug log: how moving and static objects look to the detector (flow the static scene cannot
+/// explain, rad/s, and uncertainty; the excess stretch of `detector::looming`, 1/s), to tune
+/// its thresholds.
 fn debug_dynamic(scene: &Scene, frame: &Frame, next: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, config: &Config) {
     let cfg = &config.detector;
     let residual =
