@@ -136,8 +136,9 @@ enum Cmd {
         threads: Option<usize>,
     },
     /// Write flow training / evaluation pairs: DIR/<id>/frame1.png, frame2.png (8-bit
-    /// grayscale), flow.flo (Middlebury; unknown flow = 1e10), occlusion.png, and
-    /// DIR/manifest.json (per pair: id, generator, split). Deterministic per seed.
+    /// grayscale), flow.flo (Middlebury; unknown flow = 1e10), occlusion.png, moving.png
+    /// (255 on objects that move on their own), and DIR/manifest.json (per pair: id,
+    /// generator, split). Deterministic per seed.
     GenData {
         #[arg(long)]
         out: PathBuf,

@@ -87,7 +87,8 @@ def load_manifest(root):
 
 
 def load_split(root, split, limit=None, log=sys.stdout):
-    """Decodes every pair of `split` into memory: list of (frames 6xHxW uint8, flow 2xHxW f32, entry)."""
+    """Decodes every pair of `split` into memory: list of (frames 6xHxW uint8, flow 2xHxW f32,
+    entry). The entry is the manifest's, plus "moving": the HxW bool mask of moving.png, or None."""
     pairs = [p for p in load_manifest(root) if p["split"] == split]
     if limit is not None:
         pairs = pairs[:limit]
@@ -103,7 +104,15 @@ def load_split(root, split, limit=None, log=sys.stdout):
                 f"and flow {flo.shape[1]}x{flo.shape[0]} differ in size"
             )
         frames = np.concatenate([f1, f2], axis=2).transpose(2, 0, 1).copy()
-        out.append((frames, flo.transpose(2, 0, 1).copy(), p))
+        # moving.png (pixels on an object that moves on its own) is optional: pairs written
+        # before it existed, or by other tools, have none, and count as having no such pixels.
+        mov_path = os.path.join(d, "moving.png")
+        moving = None
+        if os.path.exists(mov_path):
+            moving = read_frame(mov_path)[:, :, 0] > 127
+            if moving.shape != f1.shape[:2]:
+                raise DataError(f"{mov_path} is {moving.shape[1]}x{moving.shape[0]} but the frames are {f1.shape[1]}x{f1.shape[0]}")
+        out.append((frames, flo.transpose(2, 0, 1).copy(), dict(p, moving=moving)))
     if log is not None:
         print(f"loaded {len(out)} {split} pairs from {root}", file=log, flush=True)
     return out
@@ -133,25 +142,31 @@ class BatchSampler:
             self._perm_epoch = epoch
         return int(self._perm[pos])
 
-    def batch_at(self, step):
-        """Frames N x 6 x h x w float32 in 0..1 and flow N x 2 x h x w for training step `step`."""
+    def batch_at(self, step, with_moving=False):
+        """Frames N x 6 x h x w float32 in 0..1 and flow N x 2 x h x w for training step `step`;
+        `with_moving`: also the moving-object masks, N x 1 x h x w float32 (0 or 1)."""
         rng = np.random.default_rng([self.seed, 2, step])
-        xs, ys = [], []
+        xs, ys, ms = [], [], []
         for i in range(self.batch):
-            frames, flow, _ = self.samples[self._index(step * self.batch + i)]
+            frames, flow, entry = self.samples[self._index(step * self.batch + i)]
             h, w = frames.shape[1:]
             y0 = int(rng.integers(0, h - self.crop_h + 1))
             x0 = int(rng.integers(0, w - self.crop_w + 1))
             fr = frames[:, y0 : y0 + self.crop_h, x0 : x0 + self.crop_w]
             fl = flow[:, y0 : y0 + self.crop_h, x0 : x0 + self.crop_w].copy()
+            mov = entry.get("moving")
+            mv = np.zeros((self.crop_h, self.crop_w), bool) if mov is None else mov[y0 : y0 + self.crop_h, x0 : x0 + self.crop_w]
             if rng.random() < 0.5:  # left-right: x reverses, so does flow_x
                 fr = fr[:, :, ::-1]
                 fl = fl[:, :, ::-1]
                 fl[0] = np.where(np.abs(fl[0]) < 1e9, -fl[0], fl[0])
+                mv = mv[:, ::-1]
             if rng.random() < 0.5:  # up-down: flow_y changes sign
                 fr = fr[:, ::-1, :]
                 fl = fl[:, ::-1, :]
                 fl[1] = np.where(np.abs(fl[1]) < 1e9, -fl[1], fl[1])
+                mv = mv[::-1, :]
+            ms.append(np.ascontiguousarray(mv, np.float32)[None])
             if self.max_flow is not None:
                 # implausibly large flow (a surface right in front of the camera) is left out
                 # of training, as unknown flow is
@@ -159,6 +174,8 @@ class BatchSampler:
                 fl[:, big] = 1e10
             xs.append(np.ascontiguousarray(fr, np.float32) / 255.0)
             ys.append(np.ascontiguousarray(fl, np.float32))
+        if with_moving:
+            return np.stack(xs), np.stack(ys), np.stack(ms)
         return np.stack(xs), np.stack(ys)
 
 

@@ -7,7 +7,10 @@ Reports EPE (mean end-point error over pixels with known flow), Fl-all (share of
 predicted sigma (sqrt(sigma_x^2 + sigma_y^2)) and the actual end-point error, pooled over all
 pixels of the split (a random subsample of 200 000 pixels when there are more). Frames are fed
 as the model's metadata says (gray/255, replicated to 6 channels), cropped to the size multiple.
-Needs numpy, pillow and onnxruntime only.
+Where the pairs have moving.png, it also reports the EPE on the pixels of objects that move on
+their own, and in how many pairs their median sigma is above the 99th percentile of the other
+pixels' (what the closed loop's detector needs to see a thrown object). Needs numpy, pillow and
+onnxruntime only.
 """
 
 import argparse
@@ -19,6 +22,11 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from data import DataError, load_split  # noqa: E402
+
+
+# Pairs whose moving objects cover fewer known pixels than this are left out of the moving-object
+# figures (a median over a handful of pixels says little).
+MIN_MOVING_PX = 20
 
 
 def rankdata(a):
@@ -69,7 +77,8 @@ def main():
         sys.exit(f"error: {args.data} has no {args.split} pairs")
     epe_sum, fl_sum, n_px = 0.0, 0, 0
     sig_all, err_all = [], []
-    for frames, flow, _ in pairs:
+    mov_epe, mov_zero, mov_px, mov_pairs, mov_above = 0.0, 0.0, 0, 0, 0
+    for frames, flow, entry in pairs:
         h, w = frames.shape[1:]
         h, w = h - h % mult, w - w % mult
         x = frames[None, :, :h, :w].astype(np.float32) / 255.0
@@ -84,6 +93,14 @@ def main():
         n_px += int(ok.sum())
         sig_all.append(sigma[ok])
         err_all.append(e[ok])
+        mv = entry.get("moving")
+        if mv is not None and (mv[:h, :w] & ok).sum() >= MIN_MOVING_PX:
+            on = mv[:h, :w] & ok
+            mov_epe += float(e[on].sum())
+            mov_zero += float(mag[on].sum())
+            mov_px += int(on.sum())
+            mov_pairs += 1
+            mov_above += int(np.median(sigma[on]) > np.percentile(sigma[ok & ~mv[:h, :w]], 99))
     sig, err = np.concatenate(sig_all), np.concatenate(err_all)
     if len(sig) > 200_000:
         idx = np.random.default_rng(0).choice(len(sig), 200_000, replace=False)
@@ -92,6 +109,12 @@ def main():
     print(f"{args.model} on {args.data} {args.split}: {len(pairs)} pairs, {n_px} known pixels")
     print(f"  EPE {epe_sum / n_px:.4f} px   Fl-all {100.0 * fl_sum / n_px:.2f} %   Spearman(sigma, |error|) {spearman(sig, err):.3f}")
     print(f"  (zero-flow EPE on the same pairs: {zero:.4f} px)")
+    if mov_pairs:
+        print(
+            f"  on objects that move on their own ({mov_pairs} pairs with {MIN_MOVING_PX} or more such pixels, {mov_px} pixels): "
+            f"EPE {mov_epe / mov_px:.4f} px (zero flow {mov_zero / mov_px:.4f}); "
+            f"median sigma above the other pixels' 99th percentile in {mov_above} of {mov_pairs} pairs"
+        )
 
 
 if __name__ == "__main__":

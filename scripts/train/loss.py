@@ -11,6 +11,8 @@ sigma = sqrt(|e|), so sigma^2 estimates the expected absolute error in pixels of
 R_l(Q), the ground truth at level l, is the mean of the known flow vectors in each f x f block
 (f = 16, 8, 4, 2, 1) divided by f; a block counts as known when at least half its pixels are.
 Unknown flow (Middlebury convention: a component over 1e9 in magnitude, or not finite) is masked.
+Optional per-pixel weights make it a weighted mean (train.py's --moving-weight: pixels on
+objects that move on their own count more).
 """
 
 import torch
@@ -38,18 +40,22 @@ def downsample_gt(flow, mask, factor):
     return q, (den >= 0.5).float()
 
 
-def level_loss(pred, q, m):
+def level_loss(pred, q, m, w=None):
     err = (pred[:, :2] - q).abs()
     u = pred[:, 2:]
     sigma = F.softplus(u) + SIGMA_EPS
     term = err / sigma + F.softplus(u)
-    term = torch.where(m > 0, term, torch.zeros_like(term))
+    if w is not None:
+        m = m * w
+    term = torch.where(m > 0, term * m, torch.zeros_like(term))
     return term.sum() / (2.0 * m.sum()).clamp(min=1.0)
 
 
-def multiscale_loss(preds, flow):
-    """preds: list of N x 4 x h x w, coarsest first; flow: N x 2 x H x W ground truth.
-    Returns (total loss, list of per-level losses as floats)."""
+def multiscale_loss(preds, flow, weight=None):
+    """preds: list of N x 4 x h x w, coarsest first; flow: N x 2 x H x W ground truth;
+    weight: None, or N x 1 x H x W per-pixel weights (each level's is the mean over its
+    blocks), so the loss is a weighted mean over known pixels. Returns (total loss, list of
+    per-level losses as floats)."""
     mask = valid_mask(flow)
     full_h = flow.shape[-2]
     total = 0.0
@@ -57,7 +63,8 @@ def multiscale_loss(preds, flow):
     for p in preds:
         factor = full_h // p.shape[-2]
         q, m = downsample_gt(flow, mask, factor)
-        ll = level_loss(p, q, m)
+        w = None if weight is None else (weight if factor == 1 else F.avg_pool2d(weight, factor))
+        ll = level_loss(p, q, m, w)
         total = total + ll
         per_level.append(float(ll.detach()))
     return total, per_level

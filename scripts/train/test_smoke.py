@@ -122,6 +122,25 @@ class Loss(unittest.TestCase):
         pred[0][:, :2, :8] = 1e6
         self.assertAlmostEqual(float(loss.multiscale_loss(pred, flow)[0]), float(total), places=4)
 
+    def test_weights_make_a_weighted_mean(self):
+        # Error 1 on the left half, 3 on the right: weight 1 everywhere is the plain loss; weight
+        # 4 on the right half moves the mean toward the right half's term by 4:1.
+        flow = torch.zeros(1, 2, 16, 16)
+        pred = torch.zeros(1, 4, 16, 16)
+        pred[:, :2, :, :8], pred[:, :2, :, 8:] = 1.0, 3.0
+        plain = float(loss.multiscale_loss([pred], flow)[0])
+        ones = float(loss.multiscale_loss([pred], flow, torch.ones(1, 1, 16, 16))[0])
+        self.assertAlmostEqual(ones, plain, places=5)
+        w = torch.ones(1, 1, 16, 16)
+        w[..., 8:] = 4.0
+        s = float(torch.nn.functional.softplus(torch.tensor(0.0))) + model.SIGMA_EPS
+        left, right = 1.0 / s + s - model.SIGMA_EPS, 3.0 / s + s - model.SIGMA_EPS
+        self.assertAlmostEqual(float(loss.multiscale_loss([pred], flow, w)[0]), (left + 4 * right) / 5, places=4)
+        # a coarser level's weight is the mean over its blocks: both levels see the same mean
+        two = [torch.nn.functional.avg_pool2d(pred, 2) / torch.tensor([2.0, 2.0, 1.0, 1.0])[None, :, None, None], pred]
+        total = float(loss.multiscale_loss(two, flow, w)[0])
+        self.assertAlmostEqual(total, (0.5 / s + (1.5 / s) * 4 + 5 * (s - model.SIGMA_EPS)) / 5 + (left + 4 * right) / 5, places=4)
+
     def test_sigma_optimum_is_sqrt_error(self):
         flow = torch.zeros(1, 2, 4, 4)
         best_u, best = None, None
@@ -223,6 +242,30 @@ class Data(unittest.TestCase):
         a, _ = s.batch_at(4)
         b, _ = data.BatchSampler(train_set, 4, 48, 32, seed=3).batch_at(4)
         np.testing.assert_array_equal(a, b)
+
+    def test_the_moving_mask_is_cropped_and_flipped_with_the_frames(self):
+        # moving.png marks the pixels of frame1 brighter than 200: after any crop and flip the
+        # mask must still mark exactly those pixels of the batch's frame1.
+        write_dataset(self.tmp, n_train=4, n_val=1)
+        for p in sorted(os.listdir(self.tmp)):
+            d = os.path.join(self.tmp, p)
+            if os.path.isdir(d):
+                f1 = np.asarray(Image.open(os.path.join(d, "frame1.png")))
+                Image.fromarray(np.where(f1 > 200, 255, 0).astype(np.uint8)).save(os.path.join(d, "moving.png"))
+        train_set = data.load_split(self.tmp, "train", log=None)
+        s = data.BatchSampler(train_set, 4, 48, 32, seed=3)
+        for step in range(6):
+            x, q, m = s.batch_at(step, with_moving=True)
+            self.assertEqual(m.shape, (4, 1, 32, 48))
+            np.testing.assert_array_equal(m[:, 0] > 0.5, x[:, 0] > 200 / 255.0 + 1e-6)
+            x2, q2 = s.batch_at(step)
+            np.testing.assert_array_equal(x, x2)
+        # pairs without moving.png have an empty mask; a mask of the wrong size is refused
+        os.remove(os.path.join(self.tmp, "00000", "moving.png"))
+        self.assertIsNone(data.load_split(self.tmp, "train", log=None)[0][2]["moving"])
+        Image.fromarray(np.zeros((8, 8), np.uint8)).save(os.path.join(self.tmp, "00001", "moving.png"))
+        with self.assertRaisesRegex(data.DataError, "moving.png is 8x8 but the frames are 64x48"):
+            data.load_split(self.tmp, "train", log=None)
 
     def test_max_flow_masks_large_flow(self):
         write_dataset(self.tmp, n_train=4, n_val=1)

@@ -60,6 +60,12 @@ def parse_args(argv=None):
     a.add_argument("--val-count", type=int, default=200, help="validation pairs used (first N of the split)")
     a.add_argument("--train-limit", type=int, default=None, help="use only the first N training pairs")
     a.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    a.add_argument(
+        "--moving-weight",
+        type=float,
+        default=0.0,
+        help="extra loss weight of pixels on objects that move on their own (moving.png): each counts 1 + this; 0: all alike",
+    )
     args = a.parse_args(argv)
     for name in ("width", "height"):
         v = getattr(args, name)
@@ -67,6 +73,8 @@ def parse_args(argv=None):
             a.error(f"--{name} {v} must be a positive multiple of {SIZE_MULTIPLE}")
     if args.batch <= 0 or args.steps <= 0 or args.threads <= 0:
         a.error("--batch, --steps and --threads must be positive")
+    if not args.moving_weight >= 0:
+        a.error(f"--moving-weight {args.moving_weight} must be 0 or more")
     if args.resume and args.init_onnx:
         a.error("--resume and --init-onnx exclude each other: --resume continues RUN_DIR's own checkpoint")
     return args
@@ -119,9 +127,11 @@ def init_from_onnx(net, path, variant):
 
 @torch.no_grad()
 def validate(net, val, device):
+    """(EPE, loss, EPE on the pixels of objects that move on their own or None where the
+    split has none) over the validation pairs."""
     net.eval()
-    e_sum, n_px, l_sum = 0.0, 0, 0.0
-    for frames, flow, _ in val:
+    e_sum, n_px, l_sum, em_sum, nm_px = 0.0, 0, 0.0, 0.0, 0
+    for frames, flow, entry in val:
         fr, fl = crop_to_multiple(frames, flow, SIZE_MULTIPLE)
         x = torch.from_numpy(np.ascontiguousarray(fr, np.float32)[None] / 255.0).to(device)
         q = torch.from_numpy(np.ascontiguousarray(fl)[None]).to(device)
@@ -129,8 +139,13 @@ def validate(net, val, device):
         loss, _ = multiscale_loss(preds, q)
         s, n = epe_sums(preds[-1][:, :2], q)
         e_sum, n_px, l_sum = e_sum + s, n_px + n, l_sum + float(loss)
+        if entry.get("moving") is not None and entry["moving"].any():
+            mv = torch.from_numpy(entry["moving"][: fl.shape[1], : fl.shape[2]]).to(device)
+            qm = torch.where(mv[None, None], q, torch.full_like(q, 1e10))
+            s, n = epe_sums(preds[-1][:, :2], qm)
+            em_sum, nm_px = em_sum + s, nm_px + n
     net.train()
-    return e_sum / max(n_px, 1), l_sum / max(len(val), 1)
+    return e_sum / max(n_px, 1), l_sum / max(len(val), 1), (em_sum / nm_px if nm_px else None)
 
 
 def main(argv=None):
@@ -208,11 +223,12 @@ def main(argv=None):
     t_last, n_last = time.time(), 0
     run_loss, run_epe, run_levels = 0.0, 0.0, None
     while step < args.steps:
-        xb, yb = sampler.batch_at(step)
+        xb, yb, mb = sampler.batch_at(step, with_moving=True)
         x = torch.from_numpy(xb).to(device).contiguous(memory_format=cl)
         q = torch.from_numpy(yb).to(device)
+        w = 1.0 + args.moving_weight * torch.from_numpy(mb).to(device) if args.moving_weight > 0 else None
         preds = net(x)
-        loss, levels = multiscale_loss(preds, q)
+        loss, levels = multiscale_loss(preds, q, w)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if args.clip > 0:
@@ -246,13 +262,18 @@ def main(argv=None):
             )
             t_last, n_last, run_loss, run_epe, run_levels = time.time(), 0, 0.0, 0.0, None
         if step % args.val_every == 0 or step == args.steps:
-            epe, vloss = validate(net, val, device)
+            epe, vloss, epe_moving = validate(net, val, device)
             improved = epe < best_epe
             if improved:
                 best_epe = epe
-            log.write(json.dumps({"kind": "val", "step": step, "val_epe": epe, "val_loss": vloss, "time": time.time()}) + "\n")
+            rec = {"kind": "val", "step": step, "val_epe": epe, "val_loss": vloss, "time": time.time()}
+            moving_txt = ""
+            if epe_moving is not None:
+                rec["val_epe_moving"] = epe_moving
+                moving_txt = f" EPE on moving objects {epe_moving:.4f}"
+            log.write(json.dumps(rec) + "\n")
             log.flush()
-            print(f"step {step}: val EPE {epe:.4f} (best {best_epe:.4f}) val loss {vloss:.4f}", flush=True)
+            print(f"step {step}: val EPE {epe:.4f} (best {best_epe:.4f}) val loss {vloss:.4f}{moving_txt}", flush=True)
             if improved:
                 checkpoint(best_path)
             checkpoint(last_path)

@@ -160,6 +160,7 @@ mod tests {
             u: vec![4.0; w * h],
             v: vec![0.0; w * h],
             occluded: vec![false; w * h],
+            moving: vec![false; w * h],
         }
     }
 

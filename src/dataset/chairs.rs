@@ -338,6 +338,7 @@ pub fn scene(rng: &mut Rng, width: usize, height: usize) -> ChairsScene {
 pub fn sample(rng: &mut Rng, width: usize, height: usize, supersample: usize) -> Sample {
     let s = scene(rng, width, height);
     let (u, v, occluded) = s.flow();
+    let n = width * height;
     Sample {
         width,
         height,
@@ -346,6 +347,8 @@ pub fn sample(rng: &mut Rng, width: usize, height: usize, supersample: usize) ->
         u,
         v,
         occluded,
+        // Every layer moves, the background too: no object moves on its own against a scene.
+        moving: vec![false; n],
     }
 }
 

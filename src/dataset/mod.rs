@@ -14,6 +14,9 @@
 //!                              the image's larger side away (near the image plane)
 //! DIR/<id>/occlusion.png       255 where the frame1 pixel is not visible in frame2
 //!                              (hidden by something nearer, or out of the image), else 0
+//! DIR/<id>/moving.png          255 where the frame1 pixel lies on an object that moves on
+//!                              its own (the 3-D pairs' balls and boxes), else 0; all 0 in
+//!                              2-D pairs, whose layers all move
 //! ```
 //! Pair `i` depends only on the seed and `i` (its own random stream), so any `--count`
 //! reproduces the same first pairs, and the split of a pair (its own hash against the
@@ -35,7 +38,8 @@ use std::sync::Mutex;
 pub const FORMAT: &str = "minnav-flow-pairs/1";
 
 /// A clean pair: intensities in [0, 1], exact flow (unknown = [`crate::flow::flo::UNKNOWN`]),
-/// and the occlusion mask (true: not visible in frame 2).
+/// the occlusion mask (true: not visible in frame 2) and the moving-object mask (true: on an
+/// object that moves on its own).
 #[derive(Clone, Debug)]
 pub struct Sample {
     pub width: usize,
@@ -45,6 +49,7 @@ pub struct Sample {
     pub u: Vec<f32>,
     pub v: Vec<f32>,
     pub occluded: Vec<bool>,
+    pub moving: Vec<bool>,
 }
 
 /// Which generator(s) to draw pairs from.
@@ -312,6 +317,8 @@ pub fn write_pair(dir: &Path, s: &Sample, f1: &[u8], f2: &[u8]) -> Result<(), Da
     write_gray_png(&dir.join("frame2.png"), s.width, s.height, f2)?;
     let occ: Vec<u8> = s.occluded.iter().map(|&o| if o { 255 } else { 0 }).collect();
     write_gray_png(&dir.join("occlusion.png"), s.width, s.height, &occ)?;
+    let mov: Vec<u8> = s.moving.iter().map(|&m| if m { 255 } else { 0 }).collect();
+    write_gray_png(&dir.join("moving.png"), s.width, s.height, &mov)?;
     Flo::new(s.width, s.height, s.u.clone(), s.v.clone())?.write(&dir.join("flow.flo"))?;
     Ok(())
 }
@@ -450,7 +457,7 @@ mod tests {
         let b = generate(&base.join("b"), &GenOptions { count: 4, ..o.clone() }, 1, &|_| {}).unwrap();
         assert_eq!(a.pairs[..4], b.pairs[..]);
         for id in ["000000", "000003"] {
-            for f in ["frame1.png", "frame2.png", "flow.flo", "occlusion.png"] {
+            for f in ["frame1.png", "frame2.png", "flow.flo", "occlusion.png", "moving.png"] {
                 let x = std::fs::read(base.join("a").join(id).join(f)).unwrap();
                 let y = std::fs::read(base.join("b").join(id).join(f)).unwrap();
                 assert!(x == y, "{id}/{f} differs between runs");

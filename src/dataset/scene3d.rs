@@ -295,6 +295,15 @@ pub fn sample(
         }
     }
     let occluded = (0..n).map(|i| tf.occluded[i] || tf.out_of_view[i]).collect();
+    // On an object that moved between the frames: its own motion, not the camera's.
+    let moved: Vec<bool> = s
+        .scene_a
+        .objects
+        .iter()
+        .zip(&s.scene_b.objects)
+        .map(|(a, b)| a.origin != b.origin)
+        .collect();
+    let moving = ga.object.iter().map(|&o| o != u16::MAX && moved[o as usize]).collect();
     (
         Sample {
             width,
@@ -304,6 +313,7 @@ pub fn sample(
             u,
             v,
             occluded,
+            moving,
         },
         s.movement,
     )
@@ -402,6 +412,40 @@ mod tests {
         assert!(with_moving >= 12, "{with_moving} of 16 pairs with a moving object");
         // Without it the directions are random: some objects move away.
         assert!(random_shares.iter().any(|c| *c < 0.0), "{random_shares:?}");
+    }
+
+    #[test]
+    fn the_moving_mask_marks_the_pixels_whose_flow_the_camera_alone_does_not_explain() {
+        // Flow with every object left where it was in the first frame is the camera's alone:
+        // the marked pixels' true flow differs from it, the others' equals it.
+        let (w, h) = (64, 48);
+        let k = Intrinsics::from_hfov(w, h, 80.0);
+        let (mut marked, mut marked_differ, mut unmarked, mut unmarked_differ) = (0, 0, 0, 0);
+        for seed in 0..8 {
+            let (sample, _) = self::sample(&mut Rng::new(seed), w, h, 80.0, 1, false, true);
+            let s = setup(&mut Rng::new(seed), &k, false, true);
+            let ga = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
+            let camera_only = true_flow(&ga, &geometry(&s.scene_a, &s.pose_b, &k, s.dt_s));
+            for i in 0..w * h {
+                if !crate::flow::flo::is_known(sample.u[i], sample.v[i]) || !camera_only.known[i] {
+                    continue;
+                }
+                let differs = (sample.u[i] - camera_only.u[i]).hypot(sample.v[i] - camera_only.v[i]) > 0.05;
+                if sample.moving[i] {
+                    marked += 1;
+                    marked_differ += usize::from(differs);
+                } else {
+                    unmarked += 1;
+                    unmarked_differ += usize::from(differs);
+                }
+            }
+        }
+        assert!(marked > 100, "{marked} marked pixels over 8 approach pairs");
+        assert!(
+            marked_differ as f64 > 0.95 * marked as f64,
+            "{marked_differ} of {marked} marked pixels move on their own"
+        );
+        assert_eq!(unmarked_differ, 0, "of {unmarked} unmarked pixels");
     }
 
     #[test]
