@@ -285,6 +285,13 @@ pub struct DetectorConfig {
     /// that a static surface fits as well.
     #[serde(default)]
     pub min_static_rejection: f64,
+    /// A blob counts only where its mean flow across the static epipolar direction is at
+    /// least this many times its mean sigma (0, the value for configs written before the key:
+    /// off): a deviation within the estimator's own error bar is no evidence of motion. The
+    /// network, fine-tuned on thrown objects, finds 4 to 9 px of such flow near the focus of
+    /// expansion on far walls, at 2 to 4 px of sigma; on a ball, 8 px at 1.6.
+    #[serde(default)]
+    pub min_independent_sigmas: f64,
     /// ... only while a hole in a wall is being passed (false, the value for configs written
     /// before the key: always), where a false threat pushes the vehicle into the rim.
     #[serde(default)]
@@ -345,6 +352,7 @@ flow_source_keys! {
         track_every_blob: bool,
         min_static_depth_m: f64,
         min_static_rejection: f64,
+        min_independent_sigmas: f64,
     }
 }
 
@@ -884,6 +892,7 @@ impl Config {
                 range(concat!($p, ".measured_relative_error"), d.measured_relative_error, 0.0, 10.0)?;
                 range(concat!($p, ".min_static_depth_m"), d.min_static_depth_m, 0.0, 100.0)?;
                 range(concat!($p, ".min_static_rejection"), d.min_static_rejection, 0.0, 1000.0)?;
+                range(concat!($p, ".min_independent_sigmas"), d.min_independent_sigmas, 0.0, 100.0)?;
             }};
         }
         detector_keys!(d, "detector");
@@ -1221,6 +1230,7 @@ mod tests {
             "track_every_blob",
             "min_static_depth_m",
             "min_static_rejection",
+            "min_independent_sigmas",
             "static_rejection_passing_only",
             "refit_",
             "retreat_when_cut",
@@ -1246,6 +1256,7 @@ mod tests {
         assert_eq!(o.detector.measured_relative_error, 0.0);
         assert!(!o.detector.ignore_leaving_view && !o.detector.track_every_blob);
         assert_eq!((o.detector.min_static_depth_m, o.detector.min_static_rejection), (0.0, 0.0));
+        assert_eq!(o.detector.min_independent_sigmas, 0.0);
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);

@@ -450,7 +450,7 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
             ss += flow.sigma(i) as f64;
             bb = [bb[0].min(c), bb[1].min(r), bb[2].max(c + 1), bb[3].max(r + 1)];
         }
-        if n < min_px {
+        if n < min_px || sm < cfg.min_independent_sigmas * ss {
             return;
         }
         let rejection = images
@@ -713,6 +713,43 @@ mod tests {
             d.update(&frame(0.07, 40, (10, 130)), &k, &EGO).is_none(),
             "the object jumped 58 px, the false blob 110 px"
         );
+    }
+
+    #[test]
+    fn a_blob_whose_flow_is_within_a_few_of_its_sigmas_is_left_out_with_min_independent_sigmas() {
+        // Two blobs with the same flow across the epipolar direction, one far more uncertain:
+        // a gate between their ratios keeps the certain one only.
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut f = flow_with_blob(0.0, None);
+        paint(&mut f, 20..32, 20..32, (None, Some(6.0)));
+        paint(&mut f, 80..92, 120..132, (None, Some(6.0)));
+        for r in 20..32 {
+            for c in 20..32 {
+                f.sigma_u[r * f.width + c] = 1.2;
+            }
+        }
+        let ratio = |b: &Candidate| b.mean_independent_px / b.mean_sigma_px;
+        let both = blobs(&f, &k, &EGO, &cfg.detector);
+        assert_eq!(both.len(), 2, "off by default: {both:?}");
+        let (certain, uncertain) = if both[0].centre_px[0] < 80.0 {
+            (&both[0], &both[1])
+        } else {
+            (&both[1], &both[0])
+        };
+        assert!(
+            ratio(certain) > 1.5 * ratio(uncertain),
+            "{} vs {}",
+            ratio(certain),
+            ratio(uncertain)
+        );
+        let mut d = cfg.detector.clone();
+        d.min_independent_sigmas = 0.5 * (ratio(certain) + ratio(uncertain));
+        let kept = blobs(&f, &k, &EGO, &d);
+        assert_eq!(kept.len(), 1);
+        assert!(kept[0].centre_px[0] < 80.0, "the certain blob: {:?}", kept[0].centre_px);
+        d.min_independent_sigmas = 1.01 * ratio(certain);
+        assert!(blobs(&f, &k, &EGO, &d).is_empty());
     }
 
     #[test]

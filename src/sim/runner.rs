@@ -647,9 +647,10 @@ fn debug_blobs(
         .count();
     let rot = ego.derotator(k, flow.dt_s);
     let tr = ego.velocity_cam_m_s * flow.dt_s;
-    // Every blob, those `min_static_rejection` leaves out too.
+    // Every blob, those `min_static_rejection` and `min_independent_sigmas` leave out too.
     let all = crate::config::DetectorConfig {
         min_static_rejection: 0.0,
+        min_independent_sigmas: 0.0,
         ..cfg.clone()
     };
     for b in crate::perception::detector::blobs_seen(flow, Some((pair.prev, pair.next)), k, ego, &all) {
