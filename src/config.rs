@@ -285,6 +285,10 @@ pub struct DetectorConfig {
     /// that a static surface fits as well.
     #[serde(default)]
     pub min_static_rejection: f64,
+    /// ... only while a hole in a wall is being passed (false, the value for configs written
+    /// before the key: always), where a false threat pushes the vehicle into the rim.
+    #[serde(default)]
+    pub static_rejection_passing_only: bool,
     /// A blob counts only where its mean flow across the static epipolar direction is at
     /// least this many times its mean sigma (0, the value for configs written before the key:
     /// off): a deviation within the estimator's own error bar is no evidence of motion. The
@@ -292,10 +296,6 @@ pub struct DetectorConfig {
     /// expansion on far walls, at 2 to 4 px of sigma; on a ball, 8 px at 1.6.
     #[serde(default)]
     pub min_independent_sigmas: f64,
-    /// ... only while a hole in a wall is being passed (false, the value for configs written
-    /// before the key: always), where a false threat pushes the vehicle into the rim.
-    #[serde(default)]
-    pub static_rejection_passing_only: bool,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]

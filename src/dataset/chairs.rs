@@ -338,7 +338,6 @@ pub fn scene(rng: &mut Rng, width: usize, height: usize) -> ChairsScene {
 pub fn sample(rng: &mut Rng, width: usize, height: usize, supersample: usize) -> Sample {
     let s = scene(rng, width, height);
     let (u, v, occluded) = s.flow();
-    let n = width * height;
     Sample {
         width,
         height,
@@ -348,7 +347,7 @@ pub fn sample(rng: &mut Rng, width: usize, height: usize, supersample: usize) ->
         v,
         occluded,
         // Every layer moves, the background too: no object moves on its own against a scene.
-        moving: vec![false; n],
+        moving: vec![false; width * height],
     }
 }
 
