@@ -166,6 +166,12 @@ enum Cmd {
         /// pair as it is
         #[arg(long, default_value_t = 0.0)]
         approach_fraction: f64,
+        /// Share of 3-D pairs with the closed loop's forward leg: 0.6 to 1.4 m/s straight ahead
+        /// over one frame interval, past static scenery only unless the pair is an approach pair
+        /// too (motion "cruise"); with --creep-fraction, the two must add up to 1 or less. 0 keeps
+        /// every other pair as it is
+        #[arg(long, default_value_t = 0.0)]
+        cruise_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
         val_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
@@ -640,6 +646,7 @@ fn main() -> Result<()> {
             sim_fraction,
             creep_fraction,
             approach_fraction,
+            cruise_fraction,
             val_fraction,
             test_fraction,
             hfov_deg,
@@ -659,6 +666,7 @@ fn main() -> Result<()> {
                 augment: !no_augment,
                 creep_fraction,
                 approach_fraction,
+                cruise_fraction,
             };
             opts.validate()?;
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));

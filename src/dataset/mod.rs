@@ -102,6 +102,11 @@ pub struct GenOptions {
     /// others keep the pairs they have at 0.
     #[serde(default)]
     pub approach_fraction: f64,
+    /// Share of 3-D pairs with the closed loop's forward leg past static scenery
+    /// ([`scene3d::Move::Cruise`]); drawn after creep's share, so the two together must not
+    /// exceed 1, and the others keep the pairs they have at 0.
+    #[serde(default)]
+    pub cruise_fraction: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -181,6 +186,18 @@ impl GenOptions {
         if !(0.0..=1.0).contains(&self.creep_fraction) {
             return bad(format!("--creep-fraction {}", self.creep_fraction), "must lie in [0, 1]");
         }
+        if !(0.0..=1.0).contains(&self.cruise_fraction) {
+            return bad(format!("--cruise-fraction {}", self.cruise_fraction), "must lie in [0, 1]");
+        }
+        if self.creep_fraction + self.cruise_fraction > 1.0 {
+            return bad(
+                format!(
+                    "--creep-fraction {} with --cruise-fraction {}",
+                    self.creep_fraction, self.cruise_fraction
+                ),
+                "the two shares must add up to 1 or less",
+            );
+        }
         if !(0.0..=1.0).contains(&self.approach_fraction) {
             return bad(format!("--approach-fraction {}", self.approach_fraction), "must lie in [0, 1]");
         }
@@ -238,9 +255,14 @@ impl GenOptions {
                 // Mostly point-sampled like the simulator's camera; some anti-aliased.
                 let ss = if rng.unit() < 0.3 { 2 } else { 1 };
                 // Its own stream: pairs that are not creep are those of creep_fraction 0.
-                let creep = self.creep_fraction > 0.0 && self.stream(index, 5).unit() < self.creep_fraction;
-                let approach = self.approach_fraction > 0.0 && self.stream(index, 6).unit() < self.approach_fraction;
-                let (s, m) = scene3d::sample(&mut rng, self.width, self.height, self.hfov_deg, ss, creep, approach);
+                // Cruise takes the share of that draw above creep's.
+                let u = self.stream(index, 5).unit();
+                let kind = scene3d::PairKind {
+                    creep: self.creep_fraction > 0.0 && u < self.creep_fraction,
+                    cruise: self.cruise_fraction > 0.0 && u >= self.creep_fraction && u < self.creep_fraction + self.cruise_fraction,
+                    approach: self.approach_fraction > 0.0 && self.stream(index, 6).unit() < self.approach_fraction,
+                };
+                let (s, m) = scene3d::sample(&mut rng, self.width, self.height, self.hfov_deg, ss, kind);
                 motion = Some(format!("{m:?}").to_lowercase());
                 s
             }
@@ -394,6 +416,7 @@ mod tests {
             augment: true,
             creep_fraction: 0.0,
             approach_fraction: 0.0,
+            cruise_fraction: 0.0,
         }
     }
 
@@ -423,7 +446,7 @@ mod tests {
                 let mut rng = Rng::new(100 + seed);
                 let s = match g {
                     Generator::Chairs => chairs::sample(&mut rng, 128, 96, 2),
-                    Generator::Sim => scene3d::sample(&mut rng, 128, 96, 80.0, 2, false, false).0,
+                    Generator::Sim => scene3d::sample(&mut rng, 128, 96, 80.0, 2, scene3d::PairKind::default()).0,
                 };
                 let w = warp(&s.frame2, &s, 1.0);
                 let wn = warp(&s.frame2, &s, -1.0);
@@ -524,6 +547,41 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("--creep-fraction"), "{e}");
+        let e = GenOptions {
+            creep_fraction: 0.6,
+            cruise_fraction: 0.6,
+            ..opts(Kind::Sim, 1)
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("--cruise-fraction 0.6") && e.contains("1 or less"), "{e}");
+    }
+
+    #[test]
+    fn cruise_pairs_take_their_share_beside_creep_and_leave_the_others_as_they_were() {
+        let creep = GenOptions {
+            creep_fraction: 0.3,
+            ..opts(Kind::Sim, 40)
+        };
+        let with = GenOptions {
+            cruise_fraction: 0.4,
+            ..creep.clone()
+        };
+        let (mut cruise, mut kept) = (0, 0);
+        for i in 0..with.count {
+            let e = with.pair(i).3;
+            let before = creep.pair(i).3;
+            match e.motion.as_deref() {
+                Some("cruise") => {
+                    cruise += 1;
+                    assert_ne!(before.motion.as_deref(), Some("creep"), "pair {i}: creep keeps its pairs");
+                }
+                _ => kept += usize::from(before == e),
+            }
+        }
+        assert!((8..=26).contains(&cruise), "{cruise} of 40 cruise pairs at a share of 0.4");
+        assert_eq!(kept, with.count - cruise, "the other pairs are unchanged");
     }
 
     #[test]

@@ -36,6 +36,22 @@ pub enum Move {
     /// Hover or a slow move (up to 0.4 m/s) over one interval, the navigator's settle, explore
     /// and align phases between frames: static flow mostly under a pixel.
     Creep,
+    /// The navigator's forward leg over one interval: 0.6 to 1.4 m/s straight ahead, level,
+    /// past static scenery only (unless the pair is also an approach pair). Far walls near the
+    /// focus of expansion then make almost no flow, which an estimator must not mistake for
+    /// motion.
+    Cruise,
+}
+
+/// Which class a pair's motion and objects come from ([`setup`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PairKind {
+    /// A [`Move::Creep`] motion.
+    pub creep: bool,
+    /// A [`Move::Cruise`] motion (with `creep` too: creep).
+    pub cruise: bool,
+    /// At least one moving object, all thrown at the camera.
+    pub approach: bool,
 }
 
 /// Everything needed to render and check one pair.
@@ -107,9 +123,11 @@ fn shifted(o: &Object, d: Vector3<f64>) -> Object {
     o
 }
 
-/// A random pose, motion and set of moving objects; `creep`: a [`Move::Creep`] motion, else one
-/// of the other classes; `approach`: at least one moving object, all thrown at the camera.
-pub fn setup(rng: &mut Rng, k: &Intrinsics, creep: bool, approach: bool) -> Setup {
+/// A random pose, motion and set of moving objects, of the class `kind` names (else one of the
+/// ego-motion classes other than creep and cruise).
+pub fn setup(rng: &mut Rng, k: &Intrinsics, kind: PairKind) -> Setup {
+    let PairKind { creep, cruise, approach } = kind;
+    let cruise = cruise && !creep;
     let scenario = Scenario::generate(rng.next_u64());
     let mut scene = Scene::from_scenario(&scenario);
     // The scenario's thrown objects stay parked; ours move.
@@ -140,6 +158,8 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics, creep: bool, approach: bool) -> Setu
     let dt = skip * FRAME_INTERVAL_S;
     let movement = if creep {
         Move::Creep
+    } else if cruise {
+        Move::Cruise
     } else {
         [
             Move::Explore,
@@ -200,6 +220,12 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics, creep: bool, approach: bool) -> Setu
                 rng.range(-0.05, 0.05),
             )
         }
+        Move::Cruise => (
+            Vector3::new(rng.range(0.6, 1.4), rng.range(-0.1, 0.1), rng.range(-0.1, 0.1)),
+            Vector3::new(rng.range(-0.5, 0.5), rng.range(-0.3, 0.3), rng.range(-0.2, 0.2)),
+            Vector3::new(rng.range(-2.0, 2.0), rng.range(-2.0, 2.0), 0.0),
+            rng.range(-0.05, 0.05),
+        ),
         Move::Random => (
             Vector3::new(rng.range(-0.5, 2.0), rng.range(-1.5, 1.5), rng.range(-0.8, 0.8)),
             Vector3::new(rng.range(-5.0, 5.0), rng.range(-5.0, 5.0), rng.range(-2.0, 2.0)),
@@ -218,7 +244,11 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics, creep: bool, approach: bool) -> Setu
     }
     let pose_a = Pose::new(pos, att_a);
     let pose_b = Pose::new(pos_b, att_b);
-    let n_moving = [0usize, 0, 0, 0, 1, 1, 1, 2, 2, 3][rng.index(10)].max(usize::from(approach));
+    let n_moving = if cruise {
+        usize::from(approach)
+    } else {
+        [0usize, 0, 0, 0, 1, 1, 1, 2, 2, 3][rng.index(10)].max(usize::from(approach))
+    };
     let mut moving = Vec::new();
     for _ in 0..n_moving {
         let (o, d) = moving_object(rng, &pose_a, k, dt, approach);
@@ -265,17 +295,9 @@ fn geometry(scene: &Scene, pose: &Pose, k: &Intrinsics, t: f64) -> Frame {
 
 /// A clean pair at `width` x `height` with the given horizontal field of view. Images are
 /// point-sampled like the simulator's camera (`supersample` 1) or anti-aliased.
-pub fn sample(
-    rng: &mut Rng,
-    width: usize,
-    height: usize,
-    hfov_deg: f64,
-    supersample: usize,
-    creep: bool,
-    approach: bool,
-) -> (Sample, Move) {
+pub fn sample(rng: &mut Rng, width: usize, height: usize, hfov_deg: f64, supersample: usize, kind: PairKind) -> (Sample, Move) {
     let k = Intrinsics::from_hfov(width, height, hfov_deg);
-    let s = setup(rng, &k, creep, approach);
+    let s = setup(rng, &k, kind);
     let ga = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
     let gb = geometry(&s.scene_b, &s.pose_b, &k, s.dt_s);
     let tf = true_flow(&ga, &gb);
@@ -323,6 +345,12 @@ pub fn sample(
 mod tests {
     use super::*;
 
+    const APPROACH: PairKind = PairKind {
+        creep: false,
+        cruise: false,
+        approach: true,
+    };
+
     /// Nearest hit of the ray from `o` along `d` in `scene`: (ray parameter, object index).
     fn first_hit(scene: &Scene, o: &Point3<f64>, d: &Vector3<f64>) -> Option<(f64, usize)> {
         scene
@@ -342,7 +370,14 @@ mod tests {
         let mut moves = std::collections::BTreeSet::new();
         for seed in 0..16 {
             let mut rng = Rng::new(seed);
-            let s = setup(&mut rng, &k, seed % 4 == 3, false);
+            let s = setup(
+                &mut rng,
+                &k,
+                PairKind {
+                    creep: seed % 4 == 3,
+                    ..PairKind::default()
+                },
+            );
             moves.insert(format!("{:?}", s.movement));
             let ga = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
             let gb = geometry(&s.scene_b, &s.pose_b, &k, s.dt_s);
@@ -401,17 +436,53 @@ mod tests {
         let k = Intrinsics::from_hfov(64, 48, 80.0);
         let (mut with_moving, mut random_shares) = (0, Vec::new());
         for seed in 0..16 {
-            let s = setup(&mut Rng::new(seed), &k, false, true);
+            let s = setup(&mut Rng::new(seed), &k, APPROACH);
             let shares = closing_shares(&s);
             with_moving += usize::from(!shares.is_empty());
             assert!(shares.iter().all(|c| *c > 0.85), "seed {seed}: {shares:?}");
-            random_shares.extend(closing_shares(&setup(&mut Rng::new(seed), &k, false, false)));
+            random_shares.extend(closing_shares(&setup(&mut Rng::new(seed), &k, PairKind::default())));
         }
         // Objects that would come within 0.3 m of the camera are left out, so not every pair
         // keeps one.
         assert!(with_moving >= 12, "{with_moving} of 16 pairs with a moving object");
         // Without it the directions are random: some objects move away.
         assert!(random_shares.iter().any(|c| *c < 0.0), "{random_shares:?}");
+    }
+
+    #[test]
+    fn cruise_pairs_fly_ahead_past_static_scenery_unless_they_are_approach_pairs_too() {
+        let k = Intrinsics::from_hfov(64, 48, 80.0);
+        let cruise = PairKind {
+            cruise: true,
+            ..PairKind::default()
+        };
+        let (mut ahead, mut thrown) = (0, 0);
+        for seed in 0..16 {
+            let s = setup(&mut Rng::new(seed), &k, cruise);
+            assert_eq!(s.movement, Move::Cruise);
+            assert!(closing_shares(&s).is_empty(), "seed {seed}: no moving object");
+            // Along the heading (the camera's optical axis at zero tilt) at 0.6 to 1.4 m/s,
+            // with the acceleration's small share; a move into an obstacle is left out.
+            let step = s.pose_b.position_ned_m - s.pose_a.position_ned_m;
+            let forward = s.pose_a.camera_vec_to_world(&Vector3::z());
+            let along = step.dot(&forward) / s.dt_s;
+            if step.norm() > 0.0 {
+                assert!((0.5..1.5).contains(&along), "seed {seed}: {along} m/s ahead");
+                assert!(
+                    (step - forward * step.dot(&forward)).norm() / s.dt_s < 0.25,
+                    "seed {seed}: {step:?}"
+                );
+                ahead += 1;
+            }
+            let both = setup(&mut Rng::new(seed), &k, PairKind { approach: true, ..cruise });
+            assert_eq!(both.movement, Move::Cruise);
+            thrown += usize::from(!closing_shares(&both).is_empty());
+            // Creep wins over cruise.
+            let creep = setup(&mut Rng::new(seed), &k, PairKind { creep: true, ..cruise });
+            assert_eq!(creep.movement, Move::Creep);
+        }
+        assert!(ahead >= 12, "{ahead} of 16 pairs moved");
+        assert!(thrown >= 12, "{thrown} of 16 cruise + approach pairs with a thrown object");
     }
 
     #[test]
@@ -422,8 +493,8 @@ mod tests {
         let k = Intrinsics::from_hfov(w, h, 80.0);
         let (mut marked, mut marked_differ, mut unmarked, mut unmarked_differ) = (0, 0, 0, 0);
         for seed in 0..8 {
-            let (sample, _) = self::sample(&mut Rng::new(seed), w, h, 80.0, 1, false, true);
-            let s = setup(&mut Rng::new(seed), &k, false, true);
+            let (sample, _) = self::sample(&mut Rng::new(seed), w, h, 80.0, 1, APPROACH);
+            let s = setup(&mut Rng::new(seed), &k, APPROACH);
             let ga = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
             let camera_only = true_flow(&ga, &geometry(&s.scene_a, &s.pose_b, &k, s.dt_s));
             for i in 0..w * h {
@@ -454,7 +525,7 @@ mod tests {
         // resolution render where the texture is smooth: mean difference small.
         let k = Intrinsics::from_hfov(48, 36, 80.0);
         let mut rng = Rng::new(5);
-        let s = setup(&mut rng, &k, false, false);
+        let s = setup(&mut rng, &k, PairKind::default());
         let a = render_image(&s.scene_a, &s.pose_a, &k, 80.0, 1);
         let b = render_image(&s.scene_a, &s.pose_a, &k, 80.0, 2);
         let mad = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;

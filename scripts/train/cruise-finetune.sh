@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Fine-tune of the shipped model toward the throws without motion on far walls: data/cruise256
+# first (its val split validates: forward legs past static scenery, some with a thrown object),
+# the thrown objects weighted (--moving-weight), with the data of the shipped model's last steps
+# so it keeps what it learned. See models/MODEL_CARD.md.
+#   scripts/train/cruise-finetune.sh          # start, from models/minnav_flow.onnx
+#   scripts/train/cruise-finetune.sh --resume # go on from the run's last checkpoint
+# THREADS (2) sets torch's and gen-data's threads, WEIGHT (8) the moving-object weight.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+B=target/release/minnav
+T=${THREADS:-2}
+gen() { [ -d "data/$1" ] || $B gen-data --out "data/$1" "${@:2}" --threads "$T"; }
+gen cruise256 --seed 12 --count 2000 --width 256 --height 192 --kind sim --cruise-fraction 0.6 --creep-fraction 0.2 --approach-fraction 0.4
+gen approach256m --seed 11 --count 3000 --width 256 --height 192 --kind sim --approach-fraction 0.7 --creep-fraction 0.2
+gen mixed256 --seed 1 --count 1500 --width 256 --height 192 --kind mixed
+gen creep256 --seed 5 --count 500 --width 256 --height 192 --kind sim --creep-fraction 1.0
+gen chairs320 --seed 7 --count 800 --width 320 --height 240 --kind chairs
+start=(--init-onnx models/minnav_flow.onnx)
+[ "${1:-}" = "--resume" ] && start=(--resume)
+mkdir -p models/train/half-cruise
+exec .venv-train/bin/python scripts/train/train.py --variant half --batch 8 --val-every 250 --val-count 100 --log-every 50 \
+    --run-dir models/train/half-cruise --data data/cruise256 data/approach256m data/mixed256 data/creep256 data/chairs320 \
+    --width 256 --height 192 --lr 1e-4 --threads "$T" --steps 80000 --moving-weight "${WEIGHT:-8}" "${start[@]}"
