@@ -296,6 +296,12 @@ pub struct DetectorConfig {
     /// expansion on far walls, at 2 to 4 px of sigma; on a ball, 8 px at 1.6.
     #[serde(default)]
     pub min_independent_sigmas: f64,
+    /// A blob continues the run of a last frame's blob only where the directions of their
+    /// unexplained image motion differ by at most this many degrees (0, the value for configs
+    /// written before the key: off, any direction): a thrown object keeps its course from one
+    /// frame to the next, an estimator's error need not.
+    #[serde(default)]
+    pub max_turn_deg: f64,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -353,6 +359,7 @@ flow_source_keys! {
         min_static_depth_m: f64,
         min_static_rejection: f64,
         min_independent_sigmas: f64,
+        max_turn_deg: f64,
     }
 }
 
@@ -893,6 +900,7 @@ impl Config {
                 range(concat!($p, ".min_static_depth_m"), d.min_static_depth_m, 0.0, 100.0)?;
                 range(concat!($p, ".min_static_rejection"), d.min_static_rejection, 0.0, 1000.0)?;
                 range(concat!($p, ".min_independent_sigmas"), d.min_independent_sigmas, 0.0, 100.0)?;
+                range(concat!($p, ".max_turn_deg"), d.max_turn_deg, 0.0, 180.0)?;
             }};
         }
         detector_keys!(d, "detector");
@@ -1231,6 +1239,7 @@ mod tests {
             "min_static_depth_m",
             "min_static_rejection",
             "min_independent_sigmas",
+            "max_turn_deg",
             "static_rejection_passing_only",
             "refit_",
             "retreat_when_cut",
@@ -1256,7 +1265,7 @@ mod tests {
         assert_eq!(o.detector.measured_relative_error, 0.0);
         assert!(!o.detector.ignore_leaving_view && !o.detector.track_every_blob);
         assert_eq!((o.detector.min_static_depth_m, o.detector.min_static_rejection), (0.0, 0.0));
-        assert_eq!(o.detector.min_independent_sigmas, 0.0);
+        assert_eq!((o.detector.min_independent_sigmas, o.detector.max_turn_deg), (0.0, 0.0));
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);

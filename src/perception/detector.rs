@@ -519,8 +519,9 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
 #[derive(Clone, Debug)]
 pub struct DynamicDetector {
     cfg: DetectorConfig,
-    /// The last frame's tracked blobs: centre and how many frames running it has been seen.
-    last: Vec<(Vector2<f64>, u32)>,
+    /// The last frame's tracked blobs: centre, unexplained image velocity and how many frames
+    /// running it has been seen.
+    last: Vec<(Vector2<f64>, Vector2<f64>, u32)>,
     /// Bounding box of the newest frame's largest blob, confirmed or not.
     last_bbox: Option<[usize; 4]>,
 }
@@ -570,16 +571,19 @@ impl DynamicDetector {
     }
 
     /// Same, from one frame's candidates, largest first: each continues the longest run of the
-    /// last frame's within `max_jump_norm`; the threat is the largest whose run is long enough.
+    /// last frame's within `max_jump_norm` (and `max_turn_deg`); the threat is the largest whose
+    /// run is long enough.
     pub fn update_all(&mut self, cands: Vec<Candidate>, t: f64) -> Option<Threat> {
         let runs: Vec<u32> = cands
             .iter()
             .map(|c| {
-                let before = self.last.iter().filter(|(p, _)| (p - c.centre).norm() <= self.cfg.max_jump_norm);
-                1 + before.map(|(_, n)| *n).max().unwrap_or(0)
+                let before = self.last.iter().filter(|(p, v, _)| {
+                    (p - c.centre).norm() <= self.cfg.max_jump_norm && turns_within(v, &c.image_velocity, self.cfg.max_turn_deg)
+                });
+                1 + before.map(|(_, _, n)| *n).max().unwrap_or(0)
             })
             .collect();
-        self.last = cands.iter().zip(&runs).map(|(c, n)| (c.centre, *n)).collect();
+        self.last = cands.iter().zip(&runs).map(|(c, n)| (c.centre, c.image_velocity, *n)).collect();
         self.last_bbox = cands.first().map(|c| c.bbox_px);
         let (c, _) = cands.iter().zip(&runs).find(|(_, n)| **n >= self.cfg.consecutive_frames)?;
         Some(Threat {
@@ -590,6 +594,18 @@ impl DynamicDetector {
             bbox_px: c.bbox_px,
         })
     }
+}
+
+/// Whether the direction of `b` lies within `max_deg` of `a`'s (always with `max_deg` 0; never
+/// where either has no direction).
+fn turns_within(a: &Vector2<f64>, b: &Vector2<f64>, max_deg: f64) -> bool {
+    if max_deg <= 0.0 {
+        return true;
+    }
+    if a.norm() < 1e-12 || b.norm() < 1e-12 {
+        return false;
+    }
+    a.perp(b).atan2(a.dot(b)).abs() <= max_deg.to_radians()
 }
 
 #[cfg(test)]
@@ -713,6 +729,35 @@ mod tests {
             d.update(&frame(0.07, 40, (10, 130)), &k, &EGO).is_none(),
             "the object jumped 58 px, the false blob 110 px"
         );
+    }
+
+    #[test]
+    fn a_blob_that_turns_back_breaks_its_run_with_max_turn_deg() {
+        // The same blob in two frames, its unexplained flow upward, then downward (a flicker of
+        // estimation error), or upward and a little to the side (an object on its course).
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let frame = |t: f64, (du, dv): (f32, f32)| {
+            let mut f = flow_with_blob(t, None);
+            paint_add(&mut f, 55..65, 95..105, (du, dv));
+            f
+        };
+        let run = |d: &DetectorConfig, second: (f32, f32)| {
+            let mut det = DynamicDetector::new(d.clone());
+            assert!(det.update(&frame(0.0, (0.0, -12.0)), &k, &EGO).is_none());
+            det.update(&frame(0.07, second), &k, &EGO)
+        };
+        assert_eq!(cfg.detector.max_turn_deg, 0.0, "off by default");
+        assert!(run(&cfg.detector, (0.0, 12.0)).is_some(), "off: any direction continues the run");
+        let mut d = cfg.detector.clone();
+        d.max_turn_deg = 60.0;
+        assert!(run(&d, (0.0, 12.0)).is_none(), "turned back 180 degrees");
+        // The static flow here is along x: 4 px of x adds 4 px along it, unexplained stays up.
+        assert!(run(&d, (4.0, -12.0)).is_some(), "along the static direction: no turn");
+        let th = run(&d, (0.0, -10.0)).expect("the same course");
+        assert!(th.image_velocity.y < 0.0);
+        d.max_turn_deg = 1.0;
+        assert!(run(&d, (0.0, -10.0)).is_some(), "no turn at all passes the tightest gate");
     }
 
     #[test]
