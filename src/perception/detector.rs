@@ -734,7 +734,8 @@ mod tests {
     #[test]
     fn a_blob_that_turns_back_breaks_its_run_with_max_turn_deg() {
         // The same blob in two frames, its unexplained flow upward, then downward (a flicker of
-        // estimation error), or upward and a little to the side (an object on its course).
+        // estimation error), or upward again, with or without flow along the static direction
+        // beside it (an object on its course).
         let cfg = Config::default_config();
         let k = Intrinsics::from_hfov(160, 120, 80.0);
         let frame = |t: f64, (du, dv): (f32, f32)| {
