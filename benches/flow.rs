@@ -1,7 +1,8 @@
 //! Flow estimators side by side on the same rendered frames, at 320x240 and 640x480: the
 //! network through ONNX Runtime (`flow.onnx_model_path`, with `flow.onnx_threads` threads; left
 //! out, with a note, while the model has not shipped), OpenCV DIS (the configured preset) and
-//! Farneback, each with its uncertainty. Wall time per frame pair on this machine.
+//! Farneback, each with its uncertainty, and the network with the refit MinNav flies it with
+//! (`flow.refit_sources`). Wall time per frame pair on this machine.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use minnav::config::Config;
@@ -21,11 +22,15 @@ fn bench_flow(c: &mut Criterion) {
         Point3::new(1.02, 0.03, -1.21),
         attitude_from_accel(&Vector3::new(0.0, 1.2, 0.0), 0.01),
     );
-    let mut kinds = vec![FlowKind::Dis, FlowKind::Farneback];
-    match minnav::flow::build(FlowKind::Onnx, &cfg.flow) {
-        Ok(_) => kinds.insert(0, FlowKind::Onnx),
+    // Each estimator alone, then (where the config refits it) with its refit.
+    let mut alone = cfg.flow.clone();
+    alone.refit_sources.clear();
+    let mut kinds = vec![(FlowKind::Dis, false), (FlowKind::Farneback, false)];
+    match minnav::flow::build(FlowKind::Onnx, &alone) {
+        Ok(_) => kinds = [vec![(FlowKind::Onnx, false), (FlowKind::Onnx, true)], kinds].concat(),
         Err(e) => eprintln!("note: the network is left out: {e}"),
     }
+    kinds.retain(|&(k, refit)| !refit || cfg.flow.refit_sources.contains(&k));
     for (w, h) in [(320, 240), (640, 480)] {
         let r = Renderer::new(Intrinsics::from_hfov(w, h, cfg.camera.hfov_deg));
         let fa = r.render(&scene, &a, 0.0, true, true);
@@ -45,11 +50,12 @@ fn bench_flow(c: &mut Criterion) {
             t_next: 0.05,
             truth: None,
         };
-        for &k in &kinds {
-            let mut est = minnav::flow::build(k, &cfg.flow).expect("estimator");
+        for &(k, refit) in &kinds {
+            let mut est = minnav::flow::build(k, if refit { &cfg.flow } else { &alone }).expect("estimator");
             let name = match k {
                 FlowKind::Dis => format!("dis {} + fb uncertainty", cfg.flow.dis_preset),
                 FlowKind::Farneback => "farneback + fb uncertainty".into(),
+                _ if refit => format!("onnx network ({} threads) + refit", cfg.flow.onnx_threads),
                 _ => format!("onnx network ({} threads)", cfg.flow.onnx_threads),
             };
             c.bench_function(&format!("{name} {w}x{h}"), |bn| {

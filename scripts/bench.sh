@@ -11,8 +11,17 @@ start=$(date +%s)
 load=$(cut -d" " -f1 /proc/loadavg)
 ./target/release/minnav bench --seeds "$seeds" --methods "$methods" --json docs/bench.json --markdown /tmp/minnav-bench-table.md
 end=$(date +%s)
-# Sections after the table (renderer and flow speed, ...) are kept as they are.
-rest=$(sed -n '/^## /,$p' docs/BENCHMARKS.md 2>/dev/null || true)
+# What follows the generated part (the paragraphs after the table, the sections: renderer and
+# flow speed, ...) is kept as it is.
+marker='the depth planner); scores use modelled latency in virtual time and do not depend on it.'
+rest=""
+if [ -f docs/BENCHMARKS.md ]; then
+    if grep -qF "$marker" docs/BENCHMARKS.md; then
+        rest=$(awk -v m="$marker" 'found { print } index($0, m) { found = 1 }' docs/BENCHMARKS.md | sed '/./,$!d')
+    else
+        rest=$(sed -n '/^## /,$p' docs/BENCHMARKS.md)
+    fi
+fi
 {
     echo "# Benchmarks"
     echo
@@ -31,7 +40,7 @@ rest=$(sed -n '/^## /,$p' docs/BENCHMARKS.md 2>/dev/null || true)
     echo
     echo "Path length increase is the mean over the scenes that both the method and the depth baseline"
     echo "completed. Compute ms/frame is this machine's wall time for flow + detector + free space (or"
-    echo "the depth planner); scores use modelled latency in virtual time and do not depend on it."
+    echo "$marker"
     if [ -n "$rest" ]; then
         echo
         echo "$rest"

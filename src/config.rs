@@ -1119,6 +1119,30 @@ impl Config {
 mod tests {
     use super::*;
 
+    /// The shipped config with `table` (a header and its keys) added: into the shipped table of
+    /// that name where there is one (TOML allows a table, and a key in it, once), replacing the
+    /// keys it sets, else at the end.
+    fn shipped_with(table: &str) -> String {
+        let base = include_str!("../config/default.toml");
+        let (header, keys) = table.split_once('\n').unwrap_or((table, ""));
+        let key = |l: &str| l.split('=').next().unwrap().trim().to_string();
+        let set: Vec<String> = keys.lines().map(key).collect();
+        let lines: Vec<&str> = base.lines().collect();
+        let Some(i) = lines.iter().position(|l| l.split('#').next().unwrap().trim() == header) else {
+            return format!("{base}\n{table}\n");
+        };
+        let end = (i + 1..lines.len()).find(|&j| lines[j].starts_with('[')).unwrap_or(lines.len());
+        let kept = lines[i + 1..end].iter().filter(|l| !set.contains(&key(l)));
+        let out: Vec<&str> = lines[..=i]
+            .iter()
+            .copied()
+            .chain(keys.lines())
+            .chain(kept.copied())
+            .chain(lines[end..].iter().copied())
+            .collect();
+        out.join("\n") + "\n"
+    }
+
     #[test]
     fn default_config_is_valid() {
         let c = Config::default_config();
@@ -1194,11 +1218,10 @@ mod tests {
     #[test]
     fn memory_keys_of_one_flow_source_replace_the_common_ones_for_that_source_only() {
         use crate::flow::FlowKind;
-        let base = include_str!("../config/default.toml");
-        let with = |table: &str| Config::from_toml_str(&format!("{base}\n{table}\n"), "x.toml");
-        let c = with("[memory.onnx]\nmin_parallax_sigmas = 2.0\nclear_margin_m = 0.3").unwrap();
+        let with = |table: &str| Config::from_toml_str(&shipped_with(table), "x.toml");
+        let c = with("[memory.onnx]\nmin_parallax_sigmas = 2.5\nclear_margin_m = 0.4").unwrap();
         let onnx = c.for_flow(FlowKind::Onnx).memory;
-        assert_eq!((onnx.min_parallax_sigmas, onnx.clear_margin_m), (2.0, 0.3));
+        assert_eq!((onnx.min_parallax_sigmas, onnx.clear_margin_m), (2.5, 0.4));
         assert_eq!(onnx.range_m, c.memory.range_m, "keys left out stay");
         for other in [FlowKind::Oracle, FlowKind::Dis, FlowKind::Farneback] {
             assert_eq!(c.for_flow(other).memory.clear_margin_m, c.memory.clear_margin_m);
@@ -1216,7 +1239,7 @@ mod tests {
     fn detector_keys_of_one_flow_source_replace_the_common_ones_for_that_source_only() {
         use crate::flow::FlowKind;
         let base = include_str!("../config/default.toml");
-        let with = |table: &str| Config::from_toml_str(&format!("{base}\n{table}\n"), "x.toml");
+        let with = |table: &str| Config::from_toml_str(&shipped_with(table), "x.toml");
         let c = with("[detector.onnx]\nmin_sigma_px = 2.5\nrelative_error = 0.3").unwrap();
         let onnx = c.for_flow(FlowKind::Onnx).detector;
         assert_eq!((onnx.min_sigma_px, onnx.relative_error), (2.5, 0.3));
@@ -1275,7 +1298,40 @@ mod tests {
         assert_eq!((o.memory.confirm_frames, o.memory.confirm_window_s), (1, 0.0));
         assert_eq!((o.memory.clear_margin_m, o.memory.clear_sigmas), (0.0, 2.0));
         assert_eq!(o.memory.min_parallax_sigmas, 0.0);
-        assert_eq!(o, plain, "the shipped defaults are those values");
+        assert!(!o.navigator.retreat_when_cut);
+        let onnx = o.for_flow(FlowKind::Onnx);
+        assert!(!onnx.detector.ignore_leaving_view && !onnx.detector.track_every_blob);
+        assert_eq!((onnx.memory.clear_margin_m, onnx.memory.min_parallax_sigmas), (0.0, 0.0));
+        // The shipped defaults are those values but for the keys the network's flow flies
+        // better with (models/MODEL_CARD.md, "The network's keys as the defaults").
+        let mut shipped = o.clone();
+        shipped.flow.refit_sources = vec![FlowKind::Onnx];
+        shipped.navigator.retreat_when_cut = true;
+        (shipped.dodge.rim_radii, shipped.dodge.rim_outline) = (1.0, true);
+        shipped.detector.onnx = Some(DetectorOverride {
+            ignore_leaving_view: Some(true),
+            track_every_blob: Some(true),
+            ..Default::default()
+        });
+        shipped.memory.onnx = Some(MemoryOverride {
+            min_parallax_sigmas: Some(2.0),
+            clear_margin_m: Some(0.3),
+            clear_sigmas: Some(0.0),
+            ..Default::default()
+        });
+        assert_eq!(shipped, plain);
+        for kind in [FlowKind::Oracle, FlowKind::Dis, FlowKind::Farneback] {
+            // The resolved keys, without the network's own tables they carry.
+            let resolved = |mut c: Config| {
+                (c.detector.onnx, c.memory.onnx) = (None, None);
+                (c.detector, c.memory)
+            };
+            assert_eq!(
+                resolved(o.for_flow(kind)),
+                resolved(plain.for_flow(kind)),
+                "{kind:?} keeps its keys"
+            );
+        }
     }
 
     #[test]
@@ -1297,9 +1353,7 @@ mod tests {
             "{e}"
         );
         // Set for one flow source only, it is named there.
-        let onnx =
-            include_str!("../config/default.toml").replace("[memory]  ", "[detector.onnx]\nmin_static_rejection = 2.0\n\n[memory]  ");
-        let c = Config::from_toml_str(&onnx, "x.toml").unwrap();
+        let c = Config::from_toml_str(&shipped_with("[detector.onnx]\nmin_static_rejection = 2.0"), "x.toml").unwrap();
         let e = c.simulator_only_keys().unwrap_err();
         assert!(e.contains("[detector.onnx] min_static_rejection = 2"), "{e}");
         let bad = include_str!("../config/default.toml").replace("oracle_for = []", "oracle_for = [\"detectr\"]");

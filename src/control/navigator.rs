@@ -711,7 +711,7 @@ mod tests {
             (nav.phase(), targets)
         };
         let cfg = Config::default_config().navigator;
-        assert!(!cfg.retreat_when_cut, "off by default");
+        assert!(cfg.retreat_when_cut, "on by default");
         let (phase, targets) = run(false);
         assert!(matches!(phase, Phase::Forward { .. }), "{phase:?}");
         assert!(

@@ -708,8 +708,9 @@ mod tests {
         let first = blobs(&a, &k, &EGO, &cfg.detector);
         assert_eq!(first.len(), 2);
         assert!(first[0].centre_px[0] < 40.0, "the false blob is the largest");
+        assert!(!cfg.detector.track_every_blob, "off by default (the network's flow turns it on)");
+        assert!(cfg.for_flow(crate::flow::FlowKind::Onnx).detector.track_every_blob);
         let mut d = DynamicDetector::new(cfg.detector.clone());
-        assert!(!cfg.detector.track_every_blob, "off by default");
         assert!(d.update(&a, &k, &EGO).is_none());
         assert!(d.update(&b, &k, &EGO).is_none(), "the largest blobs jump: no run");
         let mut every = cfg.detector.clone();
@@ -863,7 +864,7 @@ mod tests {
         let mut leaving = flow_with_blob(0.0, None);
         paint(&mut leaving, 104..114, 75..85, (None, Some(12.0)));
         let mut d = cfg.detector.clone();
-        assert!(!d.ignore_leaving_view, "off by default");
+        assert!(!d.ignore_leaving_view, "off by default (the network's flow turns it on)");
         assert!(candidate(&leaving, &k, &EGO, &d).is_some(), "without the key it is motion");
         d.ignore_leaving_view = true;
         assert!(candidate(&leaving, &k, &EGO, &d).is_none(), "it leaves the view");
