@@ -22,15 +22,17 @@ fn bench_flow(c: &mut Criterion) {
         Point3::new(1.02, 0.03, -1.21),
         attitude_from_accel(&Vector3::new(0.0, 1.2, 0.0), 0.01),
     );
-    // Each estimator alone, then (where the config refits it) with its refit.
+    // Each estimator alone; the network also with its refit where the config refits it.
     let mut alone = cfg.flow.clone();
     alone.refit_sources.clear();
     let mut kinds = vec![(FlowKind::Dis, false), (FlowKind::Farneback, false)];
     match minnav::flow::build(FlowKind::Onnx, &alone) {
-        Ok(_) => kinds = [vec![(FlowKind::Onnx, false), (FlowKind::Onnx, true)], kinds].concat(),
+        Ok(_) if cfg.flow.refit_sources.contains(&FlowKind::Onnx) => {
+            kinds.splice(0..0, [(FlowKind::Onnx, false), (FlowKind::Onnx, true)]);
+        }
+        Ok(_) => kinds.insert(0, (FlowKind::Onnx, false)),
         Err(e) => eprintln!("note: the network is left out: {e}"),
     }
-    kinds.retain(|&(k, refit)| !refit || cfg.flow.refit_sources.contains(&k));
     for (w, h) in [(320, 240), (640, 480)] {
         let r = Renderer::new(Intrinsics::from_hfov(w, h, cfg.camera.hfov_deg));
         let fa = r.render(&scene, &a, 0.0, true, true);

@@ -1320,12 +1320,12 @@ mod tests {
             ..Default::default()
         });
         assert_eq!(shipped, plain);
+        // The resolved keys, without the network's own tables they carry.
+        let resolved = |mut c: Config| {
+            (c.detector.onnx, c.memory.onnx) = (None, None);
+            (c.detector, c.memory)
+        };
         for kind in [FlowKind::Oracle, FlowKind::Dis, FlowKind::Farneback] {
-            // The resolved keys, without the network's own tables they carry.
-            let resolved = |mut c: Config| {
-                (c.detector.onnx, c.memory.onnx) = (None, None);
-                (c.detector, c.memory)
-            };
             assert_eq!(
                 resolved(o.for_flow(kind)),
                 resolved(plain.for_flow(kind)),
