@@ -302,6 +302,12 @@ pub struct DetectorConfig {
     /// frame to the next, an estimator's error need not.
     #[serde(default)]
     pub max_turn_deg: f64,
+    /// A pixel whose sigma exceeds this many pixels is a candidate whatever its flow (0, the
+    /// value for configs written before the key: off): for a network trained to be most
+    /// uncertain on objects that move on their own (`scripts/train/train.py
+    /// --moving-sigma-px`), whose flow on a small ball follows what lies behind it.
+    #[serde(default)]
+    pub min_sigma_alone_px: f64,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -360,6 +366,7 @@ flow_source_keys! {
         min_static_rejection: f64,
         min_independent_sigmas: f64,
         max_turn_deg: f64,
+        min_sigma_alone_px: f64,
     }
 }
 
@@ -477,10 +484,17 @@ pub struct NavigatorConfig {
     /// Forward moves sized from the depth of what frames the free region (from the exploratory
     /// move's flow): nearer than `forward_pass_depth_m`, fly through it and
     /// `forward_pass_beyond_m` past; nearer than `forward_standoff_m` plus one normal step, stop
-    /// `forward_standoff_m` short of it to look again from close by. Otherwise one normal step.
+    /// `forward_standoff_m` short of it to look again from close by. Otherwise one normal step,
+    /// or, where what frames the region is farther, up to `forward_max_m`, stopping
+    /// `forward_standoff_m` short of that depth.
     pub forward_pass_depth_m: f64,
     pub forward_pass_beyond_m: f64,
     pub forward_standoff_m: f64,
+    /// The longest forward leg, metres (0, the value for configs written before the key: one
+    /// normal step, `forward_speed_m_s` times `forward_duration_s`, always). Below one normal
+    /// step it is one normal step.
+    #[serde(default)]
+    pub forward_max_m: f64,
     /// A forward leg ends this many seconds of the present forward speed before its distance
     /// (what the vehicle coasts while it stops).
     pub forward_coast_s: f64,
@@ -901,6 +915,7 @@ impl Config {
                 range(concat!($p, ".min_static_rejection"), d.min_static_rejection, 0.0, 1000.0)?;
                 range(concat!($p, ".min_independent_sigmas"), d.min_independent_sigmas, 0.0, 100.0)?;
                 range(concat!($p, ".max_turn_deg"), d.max_turn_deg, 0.0, 180.0)?;
+                range(concat!($p, ".min_sigma_alone_px"), d.min_sigma_alone_px, 0.0, 1000.0)?;
             }};
         }
         detector_keys!(d, "detector");
@@ -976,6 +991,7 @@ impl Config {
         nonneg("navigator.forward_pass_depth_m", n.forward_pass_depth_m)?;
         nonneg("navigator.forward_pass_beyond_m", n.forward_pass_beyond_m)?;
         nonneg("navigator.forward_standoff_m", n.forward_standoff_m)?;
+        nonneg("navigator.forward_max_m", n.forward_max_m)?;
         nonneg("navigator.forward_coast_s", n.forward_coast_s)?;
         pos("navigator.settle_speed_m_s", n.settle_speed_m_s)?;
         pos("navigator.settle_timeout_s", n.settle_timeout_s)?;
@@ -1263,9 +1279,11 @@ mod tests {
             "min_static_rejection",
             "min_independent_sigmas",
             "max_turn_deg",
+            "min_sigma_alone_px",
             "static_rejection_passing_only",
             "refit_",
             "retreat_when_cut",
+            "forward_max_m",
             "rim_radii",
             "rim_outline",
             "accumulate_frames",
@@ -1289,6 +1307,7 @@ mod tests {
         assert!(!o.detector.ignore_leaving_view && !o.detector.track_every_blob);
         assert_eq!((o.detector.min_static_depth_m, o.detector.min_static_rejection), (0.0, 0.0));
         assert_eq!((o.detector.min_independent_sigmas, o.detector.max_turn_deg), (0.0, 0.0));
+        assert_eq!(o.detector.min_sigma_alone_px, 0.0);
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);
@@ -1299,6 +1318,7 @@ mod tests {
         assert_eq!((o.memory.clear_margin_m, o.memory.clear_sigmas), (0.0, 2.0));
         assert_eq!(o.memory.min_parallax_sigmas, 0.0);
         assert!(!o.navigator.retreat_when_cut);
+        assert_eq!(o.navigator.forward_max_m, 0.0);
         let onnx = o.for_flow(FlowKind::Onnx);
         assert!(!onnx.detector.ignore_leaving_view && !onnx.detector.track_every_blob);
         assert_eq!((onnx.memory.clear_margin_m, onnx.memory.min_parallax_sigmas), (0.0, 0.0));

@@ -5,7 +5,9 @@
 # so it keeps what it learned. See models/MODEL_CARD.md.
 #   scripts/train/cruise-finetune.sh          # start, from models/minnav_flow.onnx
 #   scripts/train/cruise-finetune.sh --resume # go on from the run's last checkpoint
-# THREADS (2) sets torch's and gen-data's threads, WEIGHT (8) the moving-object weight.
+# THREADS (2) sets torch's and gen-data's threads, WEIGHT (8) the moving-object weight, SIGMA_PX (0,
+# off) the sigma the thrown objects are pushed up to (train.py --moving-sigma-px), RUN (half-cruise)
+# the run's folder under models/train and INIT (models/minnav_flow.onnx) the model it starts from.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 B=target/release/minnav
@@ -16,9 +18,11 @@ gen approach256m --seed 11 --count 3000 --width 256 --height 192 --kind sim --ap
 gen mixed256 --seed 1 --count 1500 --width 256 --height 192 --kind mixed
 gen creep256 --seed 5 --count 500 --width 256 --height 192 --kind sim --creep-fraction 1.0
 gen chairs320 --seed 7 --count 800 --width 320 --height 240 --kind chairs
-start=(--init-onnx models/minnav_flow.onnx)
+run=models/train/${RUN:-half-cruise}
+start=(--init-onnx "${INIT:-models/minnav_flow.onnx}")
 [ "${1:-}" = "--resume" ] && start=(--resume)
-mkdir -p models/train/half-cruise
+mkdir -p "$run"
 exec .venv-train/bin/python scripts/train/train.py --variant half --batch 8 --val-every 250 --val-count 100 --log-every 50 \
-    --run-dir models/train/half-cruise --data data/cruise256 data/approach256m data/mixed256 data/creep256 data/chairs320 \
-    --width 256 --height 192 --lr 1e-4 --threads "$T" --steps 80000 --moving-weight "${WEIGHT:-8}" "${start[@]}"
+    --run-dir "$run" --data data/cruise256 data/approach256m data/mixed256 data/creep256 data/chairs320 \
+    --width 256 --height 192 --lr 1e-4 --threads "$T" --steps 80000 --moving-weight "${WEIGHT:-8}" \
+    --moving-sigma-px "${SIGMA_PX:-0}" "${start[@]}"

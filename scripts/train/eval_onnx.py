@@ -78,6 +78,7 @@ def main():
     epe_sum, fl_sum, n_px = 0.0, 0, 0
     sig_all, err_all = [], []
     mov_epe, mov_zero, mov_px, mov_pairs, mov_above = 0.0, 0.0, 0, 0, 0
+    mov_sigma, static_p99 = [], []
     for frames, flow, entry in pairs:
         h, w = frames.shape[1:]
         h, w = h - h % mult, w - w % mult
@@ -100,7 +101,9 @@ def main():
             mov_zero += float(mag[on].sum())
             mov_px += int(on.sum())
             mov_pairs += 1
-            mov_above += int(np.median(sigma[on]) > np.percentile(sigma[ok & ~mv[:h, :w]], 99))
+            mov_sigma.append(float(np.median(sigma[on])))
+            static_p99.append(float(np.percentile(sigma[ok & ~mv[:h, :w]], 99)))
+            mov_above += int(mov_sigma[-1] > static_p99[-1])
     sig, err = np.concatenate(sig_all), np.concatenate(err_all)
     if len(sig) > 200_000:
         idx = np.random.default_rng(0).choice(len(sig), 200_000, replace=False)
@@ -113,7 +116,8 @@ def main():
         print(
             f"  on objects that move on their own ({mov_pairs} pairs with {MIN_MOVING_PX} or more such pixels, {mov_px} pixels): "
             f"EPE {mov_epe / mov_px:.4f} px (zero flow {mov_zero / mov_px:.4f}); "
-            f"median sigma above the other pixels' 99th percentile in {mov_above} of {mov_pairs} pairs"
+            f"median sigma above the other pixels' 99th percentile in {mov_above} of {mov_pairs} pairs "
+            f"(medians over those pairs: {np.median(mov_sigma):.3f} px against {np.median(static_p99):.3f} px)"
         )
 
 

@@ -13,7 +13,14 @@ R_l(Q), the ground truth at level l, is the mean of the known flow vectors in ea
 Unknown flow (Middlebury convention: a component over 1e9 in magnitude, or not finite) is masked.
 Optional per-pixel weights make it a weighted mean (train.py's --moving-weight: pixels on
 objects that move on their own count more).
+
+`moving_sigma_loss` (train.py's --moving-sigma-px) is a hinge on the finest level's sigma at the
+pixels of objects that move on their own: the mean of max(0, log(target) - log(sigma)) over them,
+so that a thrown object is more uncertain than the scene's static pixels, whose sigma the
+likelihood term keeps near the square root of their error.
 """
+
+import math
 
 import torch
 import torch.nn.functional as F
@@ -68,6 +75,16 @@ def multiscale_loss(preds, flow, weight=None):
         total = total + ll
         per_level.append(float(ll.detach()))
     return total, per_level
+
+
+def moving_sigma_loss(pred, moving, flow, target_px):
+    """pred: N x 4 x H x W (the finest level); moving: N x 1 x H x W, 1 on pixels of objects that
+    move on their own; flow: the ground truth (pixels with unknown flow are left out). Mean over
+    those pixels and both components of max(0, log(target_px) - log(sigma)); 0 where none."""
+    sigma = F.softplus(pred[:, 2:]) + SIGMA_EPS
+    m = moving * valid_mask(flow)
+    short = F.relu(math.log(target_px) - torch.log(sigma))
+    return torch.where(m > 0, short * m, torch.zeros_like(short)).sum() / (2.0 * m.sum()).clamp(min=1.0)
 
 
 def epe_sums(pred_flow, flow):

@@ -154,6 +154,26 @@ class Loss(unittest.TestCase):
         sigma = float(torch.nn.functional.softplus(torch.tensor(best_u))) + model.SIGMA_EPS
         self.assertAlmostEqual(sigma, 2.0, delta=0.02)
 
+    def test_moving_sigma_hinge_pushes_sigma_up_on_moving_pixels_only(self):
+        flow = torch.zeros(1, 2, 4, 4)
+        flow[0, :, 0, 0] = 2e9  # unknown flow: left out even where marked moving
+        moving = torch.zeros(1, 1, 4, 4)
+        moving[0, 0, :2] = 1.0  # the top two rows: 7 known moving pixels
+        sigma_of = lambda u: float(torch.nn.functional.softplus(torch.tensor(u))) + model.SIGMA_EPS  # noqa: E731
+        p = torch.zeros(1, 4, 4, 4)
+        p[:, 2:] = -2.0  # sigma ~ 0.128 everywhere
+        v = float(loss.moving_sigma_loss(p, moving, flow, 2.0))
+        self.assertAlmostEqual(v, np.log(2.0) - np.log(sigma_of(-2.0)), places=5)
+        # sigma above the target: no loss; the pixels not marked never count
+        p[:, 2:, :2] = 5.0
+        self.assertEqual(float(loss.moving_sigma_loss(p, moving, flow, 2.0)), 0.0)
+        # half the moving pixels short: the mean over the marked known pixels
+        p[:, 2:, 1] = -2.0
+        v = float(loss.moving_sigma_loss(p, moving, flow, 2.0))
+        self.assertAlmostEqual(v, (4 / 7) * (np.log(2.0) - np.log(sigma_of(-2.0))), places=5)
+        # no moving pixel: zero, not NaN
+        self.assertEqual(float(loss.moving_sigma_loss(p, torch.zeros_like(moving), flow, 2.0)), 0.0)
+
     def test_gt_downsampling_scales_flow(self):
         flow = torch.full((1, 2, 16, 16), 8.0)
         mask = loss.valid_mask(flow)

@@ -24,7 +24,7 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from data import BatchSampler, DataError, crop_to_multiple, load_split  # noqa: E402
-from loss import epe_sums, multiscale_loss  # noqa: E402
+from loss import epe_sums, moving_sigma_loss, multiscale_loss  # noqa: E402
 from model import SIZE_MULTIPLE, VARIANTS, build, count_params  # noqa: E402
 
 
@@ -66,6 +66,16 @@ def parse_args(argv=None):
         default=0.0,
         help="extra loss weight of pixels on objects that move on their own (moving.png): each counts 1 + this; 0: all alike",
     )
+    a.add_argument(
+        "--moving-sigma-px",
+        type=float,
+        default=0.0,
+        help="sigma (pixels) that the finest level is pushed up to at least on objects that move on their own "
+        "(a hinge on log sigma, loss.moving_sigma_loss); 0: off",
+    )
+    a.add_argument(
+        "--moving-sigma-weight", type=float, default=1.0, help="weight of that hinge beside the likelihood loss"
+    )
     args = a.parse_args(argv)
     for name in ("width", "height"):
         v = getattr(args, name)
@@ -75,6 +85,8 @@ def parse_args(argv=None):
         a.error("--batch, --steps and --threads must be positive")
     if not args.moving_weight >= 0:
         a.error(f"--moving-weight {args.moving_weight} must be 0 or more")
+    if not (args.moving_sigma_px >= 0 and args.moving_sigma_weight >= 0):
+        a.error("--moving-sigma-px and --moving-sigma-weight must be 0 or more")
     if args.resume and args.init_onnx:
         a.error("--resume and --init-onnx exclude each other: --resume continues RUN_DIR's own checkpoint")
     return args
@@ -226,9 +238,12 @@ def main(argv=None):
         xb, yb, mb = sampler.batch_at(step, with_moving=True)
         x = torch.from_numpy(xb).to(device).contiguous(memory_format=cl)
         q = torch.from_numpy(yb).to(device)
-        w = 1.0 + args.moving_weight * torch.from_numpy(mb).to(device) if args.moving_weight > 0 else None
+        mv = torch.from_numpy(mb).to(device)
+        w = 1.0 + args.moving_weight * mv if args.moving_weight > 0 else None
         preds = net(x)
         loss, levels = multiscale_loss(preds, q, w)
+        if args.moving_sigma_px > 0:
+            loss = loss + args.moving_sigma_weight * moving_sigma_loss(preds[-1], mv, q, args.moving_sigma_px)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if args.clip > 0:

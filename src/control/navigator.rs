@@ -488,7 +488,8 @@ impl Navigator {
         match self.frame_depth_m {
             Some(d) if d <= c.forward_pass_depth_m => d + c.forward_pass_beyond_m,
             Some(d) if d < c.forward_standoff_m + step => (d - c.forward_standoff_m).max(0.25 * step),
-            _ => step,
+            Some(d) => (d - c.forward_standoff_m).min(c.forward_max_m).max(step),
+            None => step,
         }
     }
 
@@ -783,14 +784,27 @@ mod tests {
         let cfg = Config::default_config().navigator;
         assert!(!Navigator::new(cfg.clone(), goal(), true, 0.0).passing_frame(), "no move yet");
         let step = cfg.forward_speed_m_s * cfg.forward_duration_s;
-        // (depth of the frame, expected forward distance)
+        assert_eq!(cfg.forward_max_m, 0.0, "one normal step at most by default");
+        // (longest leg, depth of the frame, expected forward distance)
         let cases = [
-            (None, step),
-            (Some(4.0), step),
-            (Some(cfg.forward_standoff_m + 0.8 * step), 0.8 * step),
-            (Some(1.2), 1.2 + cfg.forward_pass_beyond_m),
+            (0.0, None, step),
+            (0.0, Some(4.0), step),
+            (0.0, Some(cfg.forward_standoff_m + 0.8 * step), 0.8 * step),
+            (0.0, Some(1.2), 1.2 + cfg.forward_pass_beyond_m),
+            // Longer legs where the frame is far: `forward_standoff_m` short of it, at most
+            // `forward_max_m`, never with the frame's depth unknown.
+            (2.0, None, step),
+            (2.0, Some(4.0), 2.0),
+            (2.0, Some(cfg.forward_standoff_m + 1.5 * step), 1.5 * step),
+            (2.0, Some(cfg.forward_standoff_m + 0.8 * step), 0.8 * step),
+            (2.0, Some(1.2), 1.2 + cfg.forward_pass_beyond_m),
+            (0.5 * step, Some(4.0), step),
         ];
-        for (depth, expected) in cases {
+        for (forward_max_m, depth, expected) in cases {
+            let cfg = NavigatorConfig {
+                forward_max_m,
+                ..cfg.clone()
+            };
             let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
             let mut t = 0.0;
             let mut forward = None;
@@ -806,7 +820,7 @@ mod tests {
             let got = forward.expect("reaches forward");
             assert!(
                 (got - expected).abs() < 1e-9,
-                "depth {depth:?}: forward {got} m, expected {expected} m"
+                "depth {depth:?}, forward_max_m {forward_max_m}: forward {got} m, expected {expected} m"
             );
             // Only a move through a near frame knows where the frame's plane is, and it comes
             // nearer as the vehicle moves on.

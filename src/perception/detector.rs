@@ -427,7 +427,8 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
             let d2 = d[i][0] * d[i][0] + d[i][1] * d[i][1];
             let m2 = (flow.u[i] * flow.u[i] + flow.v[i] * flow.v[i]) as f64;
             let allowed2 = thresh2.max(rel2 * d2).max(measured_rel2 * m2);
-            inside && stays && (loom[i] || (uncertain && (joins || a * a + b * b > allowed2)))
+            let alone = cfg.min_sigma_alone_px > 0.0 && flow.sigma(i) > cfg.min_sigma_alone_px as f32;
+            inside && stays && (loom[i] || alone || (uncertain && (joins || a * a + b * b > allowed2)))
         })
         .collect();
     let mut out = Vec::new();
@@ -760,6 +761,29 @@ mod tests {
         assert!(th.image_velocity.y < 0.0);
         d.max_turn_deg = 1.0;
         assert!(run(&d, (0.0, -10.0)).is_some(), "no turn at all passes the tightest gate");
+    }
+
+    #[test]
+    fn a_very_uncertain_region_is_a_blob_whatever_its_flow_with_min_sigma_alone_px() {
+        // A region whose flow is the static scene's, with a sigma of 6 px: no blob by flow, one
+        // by its sigma alone where that gate is below 6 px.
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut f = flow_with_blob(0.0, None);
+        for r in 40..52 {
+            for c in 60..72 {
+                f.sigma_v[r * f.width + c] = 6.0;
+            }
+        }
+        assert_eq!(cfg.detector.min_sigma_alone_px, 0.0, "off by default");
+        assert!(blobs(&f, &k, &EGO, &cfg.detector).is_empty(), "its flow is the scene's");
+        let mut d = cfg.detector.clone();
+        d.min_sigma_alone_px = 5.0;
+        let got = blobs(&f, &k, &EGO, &d);
+        assert_eq!(got.len(), 1, "{got:?}");
+        assert_eq!(got[0].bbox_px, [60, 40, 72, 52]);
+        d.min_sigma_alone_px = 6.5;
+        assert!(blobs(&f, &k, &EGO, &d).is_empty(), "sigma under the gate");
     }
 
     #[test]

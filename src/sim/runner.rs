@@ -887,9 +887,15 @@ fn debug_sigma_regions(scene: &Scene, frame: &Frame, flow: &FlowField, config: &
 /// its thresholds.
 fn debug_dynamic(scene: &Scene, frame: &Frame, next: &Frame, flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, config: &Config) {
     let cfg = &config.detector;
-    let residual =
-        crate::flow::refit::photometric_residual(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image), flow);
-    debug_residual_regions(scene, frame, next, flow, &residual, ego, config);
+    // The true flow needs no rendered images: without them there is no photometric residual.
+    let n = flow.width * flow.height;
+    let residual = if frame.image.len() == n && next.image.len() == n {
+        let r = crate::flow::refit::photometric_residual(gray(&frame.intrinsics, &frame.image), gray(&next.intrinsics, &next.image), flow);
+        debug_residual_regions(scene, frame, next, flow, &r, ego, config);
+        r
+    } else {
+        vec![None; n]
+    };
     debug_sigma_regions(scene, frame, flow, config);
     let mut resid = [Vec::new(), Vec::new()];
     let mut stats = [(0usize, 0.0, 0f64, 0.0); 2];
@@ -1007,6 +1013,27 @@ mod tests {
         cfg.sim.oracle_for = vec![crate::config::PerceptionPart::Memory];
         assert_eq!(pilot_config(&cfg, FlowKind::Onnx).memory, cfg.for_flow(FlowKind::Oracle).memory);
         assert_eq!(pilot_config(&cfg, FlowKind::Onnx).memory.clear_margin_m, 0.0);
+    }
+
+    #[test]
+    fn debug_logging_with_the_true_flow_flies_as_without_it() {
+        // The true flow renders no images: the debug log's photometric statistics must do
+        // without them, not index an empty image.
+        let mut cfg = Config::default_config();
+        cfg.sim.time_limit_s = 2.0;
+        let s = Scenario::generate(0);
+        let method = Method::MinNav {
+            flow: FlowKind::Oracle,
+            explore: true,
+        };
+        let plain = run(&s, &cfg, method, None);
+        let subscriber = tracing_subscriber::fmt()
+            .with_max_level(tracing::Level::DEBUG)
+            .with_writer(std::io::sink)
+            .finish();
+        let logged = tracing::subscriber::with_default(subscriber, || run(&s, &cfg, method, None));
+        assert!(plain.frames > 20, "{plain:?}");
+        assert_eq!((logged.frames, logged.time_s), (plain.frames, plain.time_s));
     }
 
     #[test]
