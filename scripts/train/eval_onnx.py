@@ -9,8 +9,12 @@ pixels of the split (a random subsample of 200 000 pixels when there are more). 
 as the model's metadata says (gray/255, replicated to 6 channels), cropped to the size multiple.
 Where the pairs have moving.png, it also reports the EPE on the pixels of objects that move on
 their own, and in how many pairs their median sigma is above the 99th percentile of the other
-pixels' (what the closed loop's detector needs to see a thrown object). Needs numpy, pillow and
-onnxruntime only.
+pixels' (what the closed loop's detector needs to see a thrown object). `--sigma-gates T1,T2,..`
+adds, for each gate T (pixels, on the larger of sigma_x and sigma_y, as the detector reads it),
+in how many pairs 25 or more pixels away from any moving object (6 px or more) are above T, and
+in how many pairs with a moving object 25 or more of its pixels are (what
+`detector.min_sigma_alone_px` would see; 25 px is the detector's smallest blob at 256x192). Needs
+numpy, pillow and onnxruntime only.
 """
 
 import argparse
@@ -27,6 +31,20 @@ from data import DataError, load_split  # noqa: E402
 # Pairs whose moving objects cover fewer known pixels than this are left out of the moving-object
 # figures (a median over a handful of pixels says little).
 MIN_MOVING_PX = 20
+# --sigma-gates: pixels above a gate that make a pair count, and how far from a moving object a
+# pixel must be to count as static.
+GATE_PX, GATE_AWAY_PX = 25, 6
+
+
+def dilate(mask, r):
+    """A boolean mask grown by r pixels (a square), without wrapping at the edges."""
+    h, w = mask.shape
+    p = np.pad(mask, r)
+    out = np.zeros_like(mask)
+    for dy in range(2 * r + 1):
+        for dx in range(2 * r + 1):
+            out |= p[dy : dy + h, dx : dx + w]
+    return out
 
 
 def rankdata(a):
@@ -58,7 +76,12 @@ def main():
     a.add_argument("--split", default="test")
     a.add_argument("--limit", type=int, default=None, help="first N pairs of the split")
     a.add_argument("--threads", type=int, default=1)
+    a.add_argument("--sigma-gates", default="", help="comma-separated sigma gates in pixels, e.g. 2.5,4,6 (see above)")
     args = a.parse_args()
+    try:
+        gates = [float(g) for g in args.sigma_gates.split(",") if g.strip()]
+    except ValueError:
+        a.error(f"--sigma-gates {args.sigma_gates!r}: give numbers separated by commas, e.g. 2.5,4,6")
     import onnxruntime as ort
 
     so = ort.SessionOptions()
@@ -79,6 +102,7 @@ def main():
     sig_all, err_all = [], []
     mov_epe, mov_zero, mov_px, mov_pairs, mov_above = 0.0, 0.0, 0, 0, 0
     mov_sigma, static_p99 = [], []
+    gate_static, gate_moving = [0] * len(gates), [0] * len(gates)
     for frames, flow, entry in pairs:
         h, w = frames.shape[1:]
         h, w = h - h % mult, w - w % mult
@@ -95,6 +119,13 @@ def main():
         sig_all.append(sigma[ok])
         err_all.append(e[ok])
         mv = entry.get("moving")
+        if gates:
+            smax = np.exp(out[2:]).max(axis=0)
+            on = np.zeros((h, w), bool) if mv is None else mv[:h, :w] & ok
+            away = ok & ~dilate(on, GATE_AWAY_PX)
+            for j, g in enumerate(gates):
+                gate_static[j] += int((smax[away] > g).sum() >= GATE_PX)
+                gate_moving[j] += int(on.sum() >= MIN_MOVING_PX and (smax[on] > g).sum() >= GATE_PX)
         if mv is not None and (mv[:h, :w] & ok).sum() >= MIN_MOVING_PX:
             on = mv[:h, :w] & ok
             mov_epe += float(e[on].sum())
@@ -118,6 +149,11 @@ def main():
             f"EPE {mov_epe / mov_px:.4f} px (zero flow {mov_zero / mov_px:.4f}); "
             f"median sigma above the other pixels' 99th percentile in {mov_above} of {mov_pairs} pairs "
             f"(medians over those pairs: {np.median(mov_sigma):.3f} px against {np.median(static_p99):.3f} px)"
+        )
+    for j, g in enumerate(gates):
+        print(
+            f"  sigma over {g:g} px on {GATE_PX}+ static pixels in {gate_static[j]} of {len(pairs)} pairs, "
+            f"on {GATE_PX}+ moving-object pixels in {gate_moving[j]} of {mov_pairs} pairs"
         )
 
 

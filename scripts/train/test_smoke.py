@@ -207,6 +207,13 @@ class Loss(unittest.TestCase):
 
 
 class Spearman(unittest.TestCase):
+    def test_dilate_grows_a_mask_without_wrapping(self):
+        m = np.zeros((5, 6), bool)
+        m[0, 0] = True
+        d = eval_onnx.dilate(m, 1)
+        self.assertEqual(int(d.sum()), 4)
+        self.assertTrue(d[:2, :2].all() and not d[-1, -1] and not d[0, -1])
+
     def test_rank_correlation(self):
         a = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
         self.assertAlmostEqual(eval_onnx.spearman(a, a ** 3), 1.0)
@@ -377,6 +384,17 @@ class TrainAndExport(unittest.TestCase):
             s, n = loss.epe_sums(torch.from_numpy(y[:, :2]), torch.from_numpy(flow[None]))
             e_sum, n_sum = e_sum + s, n_sum + n
         self.assertAlmostEqual(reported, e_sum / n_sum, places=3)
+        # sigma gates: every sigma is above 0 and none above 1e6 (these pairs have no moving object)
+        buf = io.StringIO()
+        sys.argv = ["eval_onnx.py", out, self.data, "--split", "val", "--sigma-gates", "0,1e6"]
+        try:
+            with contextlib.redirect_stdout(buf):
+                eval_onnx.main()
+        finally:
+            sys.argv = argv
+        n_val = len(data.load_split(self.data, "val", log=None))
+        self.assertIn(f"sigma over 0 px on 25+ static pixels in {n_val} of {n_val} pairs", buf.getvalue())
+        self.assertIn(f"sigma over 1e+06 px on 25+ static pixels in 0 of {n_val} pairs", buf.getvalue())
         diffs = export.compare(model.build("half").eval(), out, [(64, 48)])
         # an untrained net with other weights must not match: the comparison can fail
         self.assertGreater(max(diffs.values()), 1e-3)
