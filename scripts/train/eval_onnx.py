@@ -12,8 +12,9 @@ their own, and in how many pairs their median sigma is above the 99th percentile
 pixels' (what the closed loop's detector needs to see a thrown object). `--sigma-gates T1,T2,..`
 adds, for each gate T (pixels, on the larger of sigma_x and sigma_y, as the detector reads it),
 in how many pairs 25 or more pixels away from any moving object (6 px or more) are above T, and
-in how many pairs with a moving object 25 or more of its pixels are (what
-`detector.min_sigma_alone_px` would see; 25 px is the detector's smallest blob at 256x192). Needs
+in how many pairs with a moving object 25 or more of its pixels are (an upper bound on what
+`detector.min_sigma_alone_px` would see: the detector needs 25 connected pixels, its smallest
+blob at 256x192, inside its border). Needs
 numpy, pillow and onnxruntime only.
 """
 
@@ -121,8 +122,9 @@ def main():
         mv = entry.get("moving")
         if gates:
             smax = np.exp(out[2:]).max(axis=0)
-            on = np.zeros((h, w), bool) if mv is None else mv[:h, :w] & ok
-            away = ok & ~dilate(on, GATE_AWAY_PX)
+            marked = np.zeros((h, w), bool) if mv is None else mv[:h, :w]
+            on = marked & ok
+            away = ok & ~dilate(marked, GATE_AWAY_PX)
             for j, g in enumerate(gates):
                 gate_static[j] += int((smax[away] > g).sum() >= GATE_PX)
                 gate_moving[j] += int(on.sum() >= MIN_MOVING_PX and (smax[on] > g).sum() >= GATE_PX)

@@ -318,13 +318,34 @@ class TrainAndExport(unittest.TestCase):
     def tearDown(self):
         shutil.rmtree(self.tmp)
 
-    def run_train(self, run, steps, resume=False):
+    def run_train(self, run, steps, resume=False, extra=()):
         argv = [
             "--data", self.data, "--variant", "half", "--width", "48", "--height", "32",
             "--batch", "2", "--steps", str(steps), "--log-every", "2", "--val-every", "2",
             "--run-dir", run,
         ]
-        train.main(argv + (["--resume"] if resume else []))
+        train.main(argv + (["--resume"] if resume else []) + list(extra))
+
+    def test_the_moving_sigma_hinge_trains_only_where_objects_move(self):
+        # Without moving.png the hinge has no pixels and changes nothing; with it, the weights
+        # move away from the run without it. Negative values are refused.
+        weights = lambda run: torch.load(os.path.join(run, "checkpoints", "last.pt"), weights_only=False)["model"]  # noqa: E731
+        runs = {name: os.path.join(self.tmp, name) for name in ("plain", "hinge", "plain_m", "hinge_m")}
+        self.run_train(runs["plain"], 2)
+        self.run_train(runs["hinge"], 2, extra=["--moving-sigma-px", "50"])
+        for k, v in weights(runs["plain"]).items():
+            self.assertTrue(torch.equal(v, weights(runs["hinge"])[k]), k)
+        for p in sorted(os.listdir(self.data)):
+            d = os.path.join(self.data, p)
+            if os.path.isdir(d):
+                f1 = np.asarray(Image.open(os.path.join(d, "frame1.png")))
+                Image.fromarray(np.where(f1 > 128, 255, 0).astype(np.uint8)).save(os.path.join(d, "moving.png"))
+        self.run_train(runs["plain_m"], 2)
+        self.run_train(runs["hinge_m"], 2, extra=["--moving-sigma-px", "50"])
+        a, b = weights(runs["plain_m"]), weights(runs["hinge_m"])
+        self.assertTrue(any(not torch.equal(a[k], b[k]) for k in a))
+        with self.assertRaises(SystemExit):
+            train.parse_args(["--data", self.data, "--run-dir", runs["plain"], "--moving-sigma-px", "-1"])
 
     def test_resume_matches_uninterrupted_run(self):
         a, b = os.path.join(self.tmp, "a"), os.path.join(self.tmp, "b")

@@ -422,12 +422,13 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
                 x >= b && y >= b && x < (w - border) as f32 && y < (h - border) as f32
             };
             let [a, b] = indep[i];
-            let uncertain = flow.sigma(i) > cfg.min_sigma_px as f32;
+            let sigma = flow.sigma(i);
+            let uncertain = sigma > cfg.min_sigma_px as f32;
             let joins = near_loom.as_ref().is_some_and(|n| n[i]);
             let d2 = d[i][0] * d[i][0] + d[i][1] * d[i][1];
             let m2 = (flow.u[i] * flow.u[i] + flow.v[i] * flow.v[i]) as f64;
             let allowed2 = thresh2.max(rel2 * d2).max(measured_rel2 * m2);
-            let alone = cfg.min_sigma_alone_px > 0.0 && flow.sigma(i) > cfg.min_sigma_alone_px as f32;
+            let alone = cfg.min_sigma_alone_px > 0.0 && sigma > cfg.min_sigma_alone_px as f32;
             inside && stays && (loom[i] || alone || (uncertain && (joins || a * a + b * b > allowed2)))
         })
         .collect();
