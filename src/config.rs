@@ -308,6 +308,13 @@ pub struct DetectorConfig {
     /// --moving-sigma-px`), whose flow on a small ball follows what lies behind it.
     #[serde(default)]
     pub min_sigma_alone_px: f64,
+    /// Where the flow carries a motion head's probability of independent motion
+    /// (`FlowField::moving`: a network whose output layout has `moving_logit`), the candidates
+    /// are the pixels where it is at least this, in place of the flow and sigma tests (0, the
+    /// value for configs written before the key: off, the flow tests). A flow without the
+    /// channel keeps the flow tests.
+    #[serde(default)]
+    pub min_moving_prob: f64,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -367,6 +374,7 @@ flow_source_keys! {
         min_independent_sigmas: f64,
         max_turn_deg: f64,
         min_sigma_alone_px: f64,
+        min_moving_prob: f64,
     }
 }
 
@@ -916,6 +924,7 @@ impl Config {
                 range(concat!($p, ".min_independent_sigmas"), d.min_independent_sigmas, 0.0, 100.0)?;
                 range(concat!($p, ".max_turn_deg"), d.max_turn_deg, 0.0, 180.0)?;
                 range(concat!($p, ".min_sigma_alone_px"), d.min_sigma_alone_px, 0.0, 1000.0)?;
+                range(concat!($p, ".min_moving_prob"), d.min_moving_prob, 0.0, 1.0)?;
             }};
         }
         detector_keys!(d, "detector");
@@ -1280,6 +1289,7 @@ mod tests {
             "min_independent_sigmas",
             "max_turn_deg",
             "min_sigma_alone_px",
+            "min_moving_prob",
             "static_rejection_passing_only",
             "refit_",
             "retreat_when_cut",
@@ -1308,6 +1318,7 @@ mod tests {
         assert_eq!((o.detector.min_static_depth_m, o.detector.min_static_rejection), (0.0, 0.0));
         assert_eq!((o.detector.min_independent_sigmas, o.detector.max_turn_deg), (0.0, 0.0));
         assert_eq!(o.detector.min_sigma_alone_px, 0.0);
+        assert_eq!(o.detector.min_moving_prob, 0.0);
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);

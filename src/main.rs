@@ -172,6 +172,12 @@ enum Cmd {
         /// every other pair as it is
         #[arg(long, default_value_t = 0.0)]
         cruise_fraction: f64,
+        /// Share of 3-D pairs with the camera before or up to 0.3 m into a gap wall's hole,
+        /// looking through it, as the navigator passes one (where the scenario's wall has a
+        /// hole): the rim, where the far scene shows behind the near wall, is static. Drawn on
+        /// its own. 0 keeps every other pair as it is
+        #[arg(long, default_value_t = 0.0)]
+        pass_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
         val_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
@@ -188,7 +194,8 @@ enum Cmd {
     },
     /// Optical flow between two images: writes DIR/flow.png (Middlebury colour wheel),
     /// DIR/uncertainty.png (heat map of sigma), DIR/flow.flo and DIR/uncertainty.flo
-    /// (sigma_u, sigma_v in pixels, as a .flo).
+    /// (sigma_u, sigma_v in pixels, as a .flo); with a network that has a motion head, also
+    /// DIR/moving.png (its probability of independent motion, 0..255).
     Flow {
         /// First image (any format OpenCV reads; colour is converted to gray).
         a: PathBuf,
@@ -647,6 +654,7 @@ fn main() -> Result<()> {
             creep_fraction,
             approach_fraction,
             cruise_fraction,
+            pass_fraction,
             val_fraction,
             test_fraction,
             hfov_deg,
@@ -667,6 +675,7 @@ fn main() -> Result<()> {
                 creep_fraction,
                 approach_fraction,
                 cruise_fraction,
+                pass_fraction,
             };
             opts.validate()?;
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
@@ -745,7 +754,21 @@ fn main() -> Result<()> {
                 "sigma: mean {:.3} px, 99th percentile {p99:.3} px (brightest in uncertainty.png at {smax:.3} px)",
                 sigma.iter().map(|s| *s as f64).sum::<f64>() / sigma.len() as f64
             );
-            println!("wrote {}/flow.png, uncertainty.png, flow.flo, uncertainty.flo", out.display());
+            if f.moving.is_empty() {
+                println!("wrote {}/flow.png, uncertainty.png, flow.flo, uncertainty.flo", out.display());
+            } else {
+                let grey: Vec<u8> = f.moving.iter().map(|p| (p * 255.0).round() as u8).collect();
+                minnav::dataset::write_gray_png(&out.join("moving.png"), wa, ha, &grey)?;
+                let over = f.moving.iter().filter(|p| **p >= 0.5).count();
+                println!(
+                    "moving: {over} pixels ({:.2} %) at probability 0.5 or more",
+                    100.0 * over as f64 / f.moving.len() as f64
+                );
+                println!(
+                    "wrote {}/flow.png, uncertainty.png, moving.png, flow.flo, uncertainty.flo",
+                    out.display()
+                );
+            }
         }
         Cmd::EvalFlow {
             dir,

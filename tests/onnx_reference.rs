@@ -3,7 +3,8 @@
 //! Fixture (`tests/fixtures/onnx_reference/`, written by the training side from the checkpoint
 //! exported as `models/minnav_flow.onnx`): `frame1.png`, `frame2.png` (8-bit grayscale, sides
 //! multiples of 32 so no padding enters), and PyTorch's output on them as `flow.flo`
-//! (flow_x, flow_y) and `sigma.flo` (sigma_x, sigma_y = exp(log_sigma)). Until the model ships
+//! (flow_x, flow_y) and `sigma.flo` (sigma_x, sigma_y = exp(log_sigma)), and for a model with
+//! a motion head `moving.flo` (its probability of independent motion, then the logit). Until the model ships
 //! this test has nothing to compare and says so; once `models/minnav_flow.onnx` exists the
 //! fixture must exist too.
 
@@ -12,6 +13,29 @@ use minnav::flow::flo::Flo;
 use minnav::flow::onnx::OnnxFlow;
 use minnav::flow::{FlowEstimator, FramePair, Gray};
 use std::path::Path;
+
+/// `model`'s output on the fixture's pair, with the default config.
+fn on_fixture(fx: &Path, model: &Path) -> minnav::flow::FlowField {
+    let (w, h, a) = minnav::dataset::read_gray(&fx.join("frame1.png")).unwrap();
+    let (_, _, b) = minnav::dataset::read_gray(&fx.join("frame2.png")).unwrap();
+    let pair = FramePair {
+        prev: Gray {
+            width: w,
+            height: h,
+            data: &a,
+        },
+        next: Gray {
+            width: w,
+            height: h,
+            data: &b,
+        },
+        t_prev: 0.0,
+        t_next: 0.05,
+        truth: None,
+    };
+    let cfg = Config::default_config();
+    OnnxFlow::load(&cfg.flow, model).unwrap().estimate(&pair).unwrap()
+}
 
 #[test]
 fn rust_output_equals_pytorch_on_the_committed_fixture() {
@@ -29,34 +53,60 @@ fn rust_output_equals_pytorch_on_the_committed_fixture() {
             fx.display()
         );
     }
-    let (w, h, a) = minnav::dataset::read_gray(&fx.join("frame1.png")).unwrap();
-    let (_, _, b) = minnav::dataset::read_gray(&fx.join("frame2.png")).unwrap();
     let want = Flo::read(&fx.join("flow.flo")).unwrap();
     let want_sigma = Flo::read(&fx.join("sigma.flo")).unwrap();
-    assert_eq!((want.width, want.height), (w, h));
-    let cfg = Config::default_config();
-    let mut est = OnnxFlow::load(&cfg.flow, &model).unwrap();
-    let f = est
-        .estimate(&FramePair {
-            prev: Gray {
-                width: w,
-                height: h,
-                data: &a,
-            },
-            next: Gray {
-                width: w,
-                height: h,
-                data: &b,
-            },
-            t_prev: 0.0,
-            t_next: 0.05,
-            truth: None,
-        })
-        .unwrap();
+    let f = on_fixture(&fx, &model);
+    assert_eq!((want.width, want.height), (f.width, f.height));
     let max_diff = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
     let ln = |v: &[f32]| v.iter().map(|s| s.ln()).collect::<Vec<_>>();
     let d_flow = max_diff(&f.u, &want.u).max(max_diff(&f.v, &want.v));
     let d_sigma = max_diff(&ln(&f.sigma_u), &ln(&want_sigma.u)).max(max_diff(&ln(&f.sigma_v), &ln(&want_sigma.v)));
     assert!(d_flow <= 1e-4, "flow differs from PyTorch by up to {d_flow} px");
     assert!(d_sigma <= 1e-4, "log sigma differs from PyTorch by up to {d_sigma}");
+    let moving = fx.join("moving.flo");
+    assert_eq!(
+        moving.is_file(),
+        !f.moving.is_empty(),
+        "the model {} a motion head but the fixture {} moving.flo: export the fixture with the model",
+        if f.moving.is_empty() { "has no" } else { "has" },
+        if moving.is_file() { "has" } else { "lacks" }
+    );
+    if moving.is_file() {
+        let want_moving = Flo::read(&moving).unwrap();
+        let d_moving = max_diff(&f.moving, &want_moving.u);
+        assert!(
+            d_moving <= 1e-4,
+            "the probability of independent motion differs from PyTorch by up to {d_moving}"
+        );
+    }
+}
+
+/// The candidate with a motion head (`models/minnav_flow_motion.onnx`, models/MODEL_CARD.md "A
+/// motion head"): trained with the shipped network frozen, its flow and sigma are the shipped
+/// model's, and its fifth channel reaches the flow field as probabilities.
+#[test]
+fn the_motion_head_model_keeps_the_shipped_flow_and_adds_a_probability_of_motion() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let (shipped, motion) = (root.join("models/minnav_flow.onnx"), root.join("models/minnav_flow_motion.onnx"));
+    if !(shipped.exists() && motion.exists()) {
+        eprintln!("SKIPPED: models/minnav_flow.onnx or models/minnav_flow_motion.onnx is not there");
+        return;
+    }
+    let fx = root.join("tests/fixtures/onnx_reference");
+    let plain = on_fixture(&fx, &shipped);
+    let f = on_fixture(&fx, &motion);
+    let cfg = Config::default_config();
+    assert_eq!(OnnxFlow::load(&cfg.flow, &motion).unwrap().info().layout.moving_logit, Some(4));
+    assert!(plain.moving.is_empty(), "the shipped model has no motion head");
+    assert_eq!(f.moving.len(), f.width * f.height);
+    assert!(f.moving.iter().all(|p| (0.0..=1.0).contains(p)));
+    let max_diff = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
+    for (x, y, what) in [
+        (&f.u, &plain.u, "u"),
+        (&f.v, &plain.v, "v"),
+        (&f.sigma_u, &plain.sigma_u, "sigma_u"),
+    ] {
+        let d = max_diff(x, y);
+        assert!(d <= 1e-4, "{what} differs from the shipped model's by {d}");
+    }
 }

@@ -12,12 +12,8 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 B=target/release/minnav
 T=${THREADS:-2}
-gen() { [ -d "data/$1" ] || $B gen-data --out "data/$1" "${@:2}" --threads "$T"; }
-gen cruise256 --seed 12 --count 2000 --width 256 --height 192 --kind sim --cruise-fraction 0.6 --creep-fraction 0.2 --approach-fraction 0.4
-gen approach256m --seed 11 --count 3000 --width 256 --height 192 --kind sim --approach-fraction 0.7 --creep-fraction 0.2
-gen mixed256 --seed 1 --count 1500 --width 256 --height 192 --kind mixed
-gen creep256 --seed 5 --count 500 --width 256 --height 192 --kind sim --creep-fraction 1.0
-gen chairs320 --seed 7 --count 800 --width 320 --height 240 --kind chairs
+. scripts/train/datasets.sh
+gen_data cruise256 approach256m mixed256 creep256 chairs320
 run=models/train/${RUN:-half-cruise}
 start=(--init-onnx "${INIT:-models/minnav_flow.onnx}")
 [ "${1:-}" = "--resume" ] && start=(--resume)

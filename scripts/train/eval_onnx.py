@@ -14,7 +14,9 @@ adds, for each gate T (pixels, on the larger of sigma_x and sigma_y, as the dete
 in how many pairs 25 or more pixels away from any moving object (6 px or more) are above T, and
 in how many pairs with a moving object 25 or more of its pixels are (an upper bound on what
 `detector.min_sigma_alone_px` would see: the detector needs 25 connected pixels, its smallest
-blob at 256x192, inside its border). Needs
+blob at 256x192, inside its border). `--motion-gates P1,P2,..` does the same for a model with a
+motion head (`moving_logit` in its output layout) on its probability of independent motion
+(what `detector.min_moving_prob` reads), with its pixel precision and recall at each gate. Needs
 numpy, pillow and onnxruntime only.
 """
 
@@ -78,11 +80,18 @@ def main():
     a.add_argument("--limit", type=int, default=None, help="first N pairs of the split")
     a.add_argument("--threads", type=int, default=1)
     a.add_argument("--sigma-gates", default="", help="comma-separated sigma gates in pixels, e.g. 2.5,4,6 (see above)")
+    a.add_argument("--motion-gates", default="", help="comma-separated probabilities for the motion head, e.g. 0.5,0.8 (see above)")
     args = a.parse_args()
     try:
         gates = [float(g) for g in args.sigma_gates.split(",") if g.strip()]
     except ValueError:
         a.error(f"--sigma-gates {args.sigma_gates!r}: give numbers separated by commas, e.g. 2.5,4,6")
+    try:
+        pgates = [float(g) for g in args.motion_gates.split(",") if g.strip()]
+    except ValueError:
+        a.error(f"--motion-gates {args.motion_gates!r}: give probabilities separated by commas, e.g. 0.5,0.8")
+    if any(not 0.0 < g < 1.0 for g in pgates):
+        a.error(f"--motion-gates {args.motion_gates!r}: each must lie strictly between 0 and 1")
     import onnxruntime as ort
 
     so = ort.SessionOptions()
@@ -90,8 +99,11 @@ def main():
     so.inter_op_num_threads = 1
     sess = ort.InferenceSession(args.model, so, providers=["CPUExecutionProvider"])
     meta = sess.get_modelmeta().custom_metadata_map
-    if meta.get("minnav.output_layout") != "flow_x,flow_y,log_sigma_x,log_sigma_y":
-        sys.exit(f"error: {args.model}: minnav.output_layout is {meta.get('minnav.output_layout')!r}, not the layout this script reads")
+    layout = meta.get("minnav.output_layout")
+    if layout not in ("flow_x,flow_y,log_sigma_x,log_sigma_y", "flow_x,flow_y,log_sigma_x,log_sigma_y,moving_logit"):
+        sys.exit(f"error: {args.model}: minnav.output_layout is {layout!r}, not a layout this script reads")
+    if pgates and not layout.endswith(",moving_logit"):
+        sys.exit(f"error: {args.model} has no motion head (its output layout is {layout!r}): drop --motion-gates")
     mult = int(meta.get("minnav.size_multiple", "16"))
     try:
         pairs = load_split(args.data, args.split, args.limit, log=None)
@@ -104,6 +116,8 @@ def main():
     mov_epe, mov_zero, mov_px, mov_pairs, mov_above = 0.0, 0.0, 0, 0, 0
     mov_sigma, static_p99 = [], []
     gate_static, gate_moving = [0] * len(gates), [0] * len(gates)
+    pg_static, pg_moving, pg_tp, pg_fp, pg_fn = ([0] * len(pgates) for _ in range(5))
+    n_marked = 0
     for frames, flow, entry in pairs:
         h, w = frames.shape[1:]
         h, w = h - h % mult, w - w % mult
@@ -121,13 +135,25 @@ def main():
         err_all.append(e[ok])
         mv = entry.get("moving")
         if gates:
-            smax = np.exp(out[2:]).max(axis=0)
+            smax = np.exp(out[2:4]).max(axis=0)
             marked = np.zeros((h, w), bool) if mv is None else mv[:h, :w]
             on = marked & ok
             away = ok & ~dilate(marked, GATE_AWAY_PX)
             for j, g in enumerate(gates):
                 gate_static[j] += int((smax[away] > g).sum() >= GATE_PX)
                 gate_moving[j] += int(on.sum() >= MIN_MOVING_PX and (smax[on] > g).sum() >= GATE_PX)
+        if pgates:
+            prob = 1.0 / (1.0 + np.exp(-out[4]))
+            marked = np.zeros((h, w), bool) if mv is None else mv[:h, :w]
+            away = ~dilate(marked, GATE_AWAY_PX)
+            n_marked += int(marked.sum() >= MIN_MOVING_PX)
+            for j, g in enumerate(pgates):
+                hot = prob >= g
+                pg_static[j] += int(hot[away].sum() >= GATE_PX)
+                pg_moving[j] += int(marked.sum() >= MIN_MOVING_PX and hot[marked].sum() >= GATE_PX)
+                pg_tp[j] += int((hot & marked).sum())
+                pg_fp[j] += int((hot & ~marked).sum())
+                pg_fn[j] += int((~hot & marked).sum())
         if mv is not None and (mv[:h, :w] & ok).sum() >= MIN_MOVING_PX:
             on = mv[:h, :w] & ok
             mov_epe += float(e[on].sum())
@@ -156,6 +182,12 @@ def main():
         print(
             f"  sigma over {g:g} px on {GATE_PX}+ static pixels in {gate_static[j]} of {len(pairs)} pairs, "
             f"on {GATE_PX}+ moving-object pixels in {gate_moving[j]} of {mov_pairs} pairs"
+        )
+    for j, g in enumerate(pgates):
+        print(
+            f"  motion probability over {g:g} on {GATE_PX}+ static pixels in {pg_static[j]} of {len(pairs)} pairs, "
+            f"on {GATE_PX}+ moving-object pixels in {pg_moving[j]} of {n_marked} pairs; pixel precision "
+            f"{pg_tp[j] / max(pg_tp[j] + pg_fp[j], 1):.3f}, recall {pg_tp[j] / max(pg_tp[j] + pg_fn[j], 1):.3f}"
         )
 
 

@@ -10,7 +10,9 @@ Metadata (model.metadata_props), read by the Rust side (flow::onnx):
   minnav.input_layout        NCHW float32; channels frame1 (earlier) R,G,B then frame2 (later) R,G,B
   minnav.input_normalisation "gray/255": each frame converted to 8-bit grayscale, replicated to
                              its three channels, every channel value / 255 (0..1), no mean/std
-  minnav.output_layout       "flow_x,flow_y,log_sigma_x,log_sigma_y"
+  minnav.output_layout       "flow_x,flow_y,log_sigma_x,log_sigma_y", and ",moving_logit" where the
+                             network has a motion head (model.MotionHead): a fifth channel, the
+                             logit that the pixel lies on an object that moves on its own
   minnav.output_units        flow in input pixels, frame1 -> frame2, x right, y down;
                              sigma = exp(log_sigma) = softplus(U) + 1e-3 (paper Eq. 1)
   minnav.size_multiple       16 (H and W must be multiples; pad, then crop the output)
@@ -33,10 +35,11 @@ from model import SIZE_MULTIPLE, ExportWrapper, build, count_params  # noqa: E40
 OPSET = 17
 IR_VERSION = 8
 OUTPUT_LAYOUT = "flow_x,flow_y,log_sigma_x,log_sigma_y"
+MOTION_CHANNEL = "moving_logit"
 
 
-def metadata(variant, params, steps, train_size, val_epe):
-    return {
+def metadata(variant, params, steps, train_size, val_epe, motion=False):
+    meta = {
         "minnav.input_layout": "NCHW float32, 6 channels: frame1 (earlier) R,G,B then frame2 (later) R,G,B",
         "minnav.input_normalisation": "gray/255",
         "minnav.input_normalisation_doc": (
@@ -56,6 +59,17 @@ def metadata(variant, params, steps, train_size, val_epe):
         "minnav.train_size": train_size,
         "minnav.val_epe": "" if val_epe is None else f"{val_epe:.4f}",
     }
+    if motion:
+        meta["minnav.output_layout"] = f"{OUTPUT_LAYOUT},{MOTION_CHANNEL}"
+        meta["minnav.output_units"] += (
+            f"; {MOTION_CHANNEL}: logit (sigmoid -> probability) that the pixel lies on an object that "
+            "moves on its own, from a head trained on those masks with the flow frozen"
+        )
+        # The flow of a head-only run is that of the model it started from; its val EPE is not
+        # the checkpoint's to give (train.py keeps the head's loss in best_val_epe then).
+        meta["minnav.val_epe"] = ""
+        meta["minnav.motion_val_loss"] = "" if val_epe is None else f"{val_epe:.4f}"
+    return meta
 
 
 def export(net, path, meta):
@@ -112,6 +126,7 @@ def main(argv=None):
     a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     a.add_argument("--checkpoint", help="a train.py checkpoint (best.pt or last.pt)")
     a.add_argument("--random", choices=["full", "half"], help="export an untrained network of this variant instead")
+    a.add_argument("--motion", action="store_true", help="with --random: with a motion head (a fifth output channel)")
     a.add_argument("--out", required=True)
     a.add_argument("--tolerance", type=float, default=1e-4, help="max |torch - ORT| accepted")
     args = a.parse_args(argv)
@@ -123,7 +138,8 @@ def main(argv=None):
             sys.exit(f"error: {args.checkpoint} not found: train first (train.py writes RUN_DIR/checkpoints/best.pt)")
         ck = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
         variant = ck["variant"]
-        net = build(variant)
+        motion = bool(ck.get("args", {}).get("motion"))
+        net = build(variant, motion)
         net.load_state_dict(ck["model"])
         steps = ck["step"]
         ta = ck.get("args", {})
@@ -133,10 +149,11 @@ def main(argv=None):
             val_epe = None
     else:
         torch.manual_seed(0)
-        variant, net, steps, train_size, val_epe = args.random, build(args.random), 0, "untrained", None
+        variant, net, steps, train_size, val_epe = args.random, build(args.random, args.motion), 0, "untrained", None
+        motion = args.motion
     net.eval()
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    m = export(net, args.out, metadata(variant, count_params(net), steps, train_size, val_epe))
+    m = export(net, args.out, metadata(variant, count_params(net), steps, train_size, val_epe, motion))
     opset = {o.domain: o.version for o in m.opset_import}
     print(f"wrote {args.out}: variant {variant}, {count_params(net)} params, IR {m.ir_version}, opset {opset}")
     diffs = compare(net, args.out, [(128, 96), (320, 240)])

@@ -8,7 +8,9 @@ exported as models/minnav_flow.onnx. Run it every time the model is exported:
 
 Writes OUT/frame1.png and OUT/frame2.png (8-bit grayscale, the pair's top-left crop to sides
 that are multiples of 32, so no padding enters), OUT/flow.flo (flow_x, flow_y in pixels) and
-OUT/sigma.flo (sigma_x, sigma_y = exp(log_sigma)). With --onnx it first checks that the ONNX
+OUT/sigma.flo (sigma_x, sigma_y = exp(log_sigma)), and for a model with a motion head OUT/moving.flo
+(first component the probability of independent motion, sigmoid(moving_logit); second the logit).
+With --onnx it first checks that the ONNX
 file gives PyTorch's output on this input (to --tolerance), so the fixture cannot silently
 belong to another checkpoint than the shipped model.
 """
@@ -33,7 +35,7 @@ def load(checkpoint):
     if not os.path.exists(checkpoint):
         sys.exit(f"error: {checkpoint} not found: train first (train.py writes RUN_DIR/checkpoints/best.pt)")
     ck = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    net = build(ck["variant"])
+    net = build(ck["variant"], bool(ck.get("args", {}).get("motion")))
     net.load_state_dict(ck["model"])
     return ExportWrapper(net).eval(), ck
 
@@ -81,6 +83,11 @@ def main(argv=None):
     Image.fromarray(f2, "L").save(os.path.join(args.out, "frame2.png"))
     write_flo(os.path.join(args.out, "flow.flo"), np.stack([out[0], out[1]], axis=-1))
     write_flo(os.path.join(args.out, "sigma.flo"), np.stack([np.exp(out[2]), np.exp(out[3])], axis=-1))
+    moving = os.path.join(args.out, "moving.flo")
+    if out.shape[0] == 5:
+        write_flo(moving, np.stack([1.0 / (1.0 + np.exp(-out[4])), out[4]], axis=-1))
+    elif os.path.exists(moving):
+        os.remove(moving)  # a fixture of a model without the head has none
     print(f"wrote {args.out}: {ww}x{hh} pair from {args.pair}, checkpoint step {ck['step']} ({ck['variant']})")
 
 

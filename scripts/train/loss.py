@@ -93,3 +93,20 @@ def epe_sums(pred_flow, flow):
     clean = torch.where(mask.unsqueeze(1), flow, torch.zeros_like(flow))
     e = torch.linalg.vector_norm(pred_flow - clean, dim=1)
     return float(e[mask].sum()), int(mask.sum())
+
+
+def motion_loss(logit, moving, pos_weight):
+    """The motion head's loss (train.py --motion): binary cross-entropy of `logit` (N x 1 x H x
+    W) against `moving` (N x 1 x H x W, 1 on pixels of objects that move on their own), the
+    moving pixels weighted `pos_weight` times (they are few), averaged over all pixels."""
+    pw = torch.tensor(float(pos_weight), device=logit.device)
+    return F.binary_cross_entropy_with_logits(logit, moving, pos_weight=pw)
+
+
+@torch.no_grad()
+def motion_counts(logit, moving, threshold=0.0):
+    """Pixel counts (true positives, false positives, false negatives) of `logit` > `threshold`
+    against `moving` (both N x 1 x H x W)."""
+    pred = logit > threshold
+    truth = moving > 0.5
+    return int((pred & truth).sum()), int((pred & ~truth).sum()), int((~pred & truth).sum())

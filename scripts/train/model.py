@@ -19,6 +19,15 @@ Each decoder level sees the upsampled coarser features, the encoder features of 
 estimate. Widths scale with `width` ("full" = 1.0, 2.70 M parameters; "half" = 0.5, 0.68 M:
 scripts/train/count.py). The design follows the multi-scale residual encoder-decoder family of
 EdgeFlowNet; the code is our own. LeakyReLU(0.1), no normalisation layers.
+
+Optionally (`build(variant, motion=True)`) a motion head (MotionHead) reads the decoder's features
+at 1/8 and 1/4 and the 1/4 estimate and predicts, per pixel, the logit that it lies on an object
+that moves on its own. The exported model then has a fifth output channel (export.py). It is
+trained on the generator's moving.png masks with the flow network frozen (train.py --motion), so
+the flow and its sigma are those of the model it starts from: the paper's sigma, trained by Eq. 1
+to the flow's error, is as high on the scene's hard static pixels as on a thrown object
+(models/MODEL_CARD.md, "A hinge on sigma at the thrown objects"), and the head is a separate
+answer to the detector's question.
 """
 
 import torch
@@ -65,8 +74,32 @@ def upsample_estimate(p):
     return torch.cat([u[:, :2] * 2.0, u[:, 2:]], dim=1)
 
 
+class MotionHead(nn.Module):
+    """Logit of "on an object that moves on its own" at 1/4 resolution, from the decoder's
+    features at 1/8 (c3 channels) and 1/4 (c2) and the 1/4 estimate (4 channels)."""
+
+    def __init__(self, c3, c2, width=32):
+        super().__init__()
+        self.coarse = conv(c3, width)
+        self.fuse = conv(width + c2 + 4, width)
+        self.wide = nn.Sequential(nn.Conv2d(width, width, 3, padding=2, dilation=2), nn.LeakyReLU(0.1, inplace=True))
+        self.out = nn.Conv2d(width, 1, 3, padding=1)
+        for m in self.modules():
+            if isinstance(m, nn.Conv2d):
+                nn.init.kaiming_normal_(m.weight, a=0.1, nonlinearity="leaky_relu")
+                nn.init.zeros_(m.bias)
+        nn.init.normal_(self.out.weight, std=1e-3)
+        # Few pixels move on their own: start at a prior of about 1 %.
+        nn.init.constant_(self.out.bias, -4.6)
+
+    def forward(self, f8, f4, p4):
+        g = up2(self.coarse(f8))
+        g = self.fuse(torch.cat([g, f4, p4], dim=1))
+        return self.out(self.wide(g))
+
+
 class MinNavFlowNet(nn.Module):
-    def __init__(self, width=1.0):
+    def __init__(self, width=1.0, motion=False):
         super().__init__()
         c0, c1, c2, c3, c4 = [max(4, int(round(c * width))) for c in FULL_CHANNELS]
         self.channels = (c0, c1, c2, c3, c4)
@@ -100,10 +133,14 @@ class MinNavFlowNet(nn.Module):
         for h in [self.head1, *self.head]:
             nn.init.normal_(h.weight, std=1e-3)
             nn.init.zeros_(h.bias)
+        # Built after the flow network's own initialisation, so that a network with the head
+        # starts with the same flow weights as one without for the same seed.
+        self.motion = MotionHead(c3, c2) if motion else None
 
-    def forward(self, x):
+    def forward(self, x, features=False):
         """x: N x 6 x H x W in 0..1. Returns the five level estimates, coarsest first, each
-        N x 4 x h x w (flow_x, flow_y in pixels of that level, U_x, U_y raw)."""
+        N x 4 x h x w (flow_x, flow_y in pixels of that level, U_x, U_y raw); with `features`,
+        also the decoder's features at each level, coarsest first."""
         h, w = x.shape[-2:]
         if not torch.jit.is_tracing() and (h % SIZE_MULTIPLE or w % SIZE_MULTIPLE):
             raise ValueError(
@@ -117,34 +154,52 @@ class MinNavFlowNet(nn.Module):
         e4 = self.enc4(e3)
         f = self.dec4(e4)
         p = self.head1(f)
-        out = [p]
+        out, feats = [p], [f]
         for up, fuse, head, skip in zip(self.up, self.fuse, self.head, (e3, e2, e1, x0)):
             f = up(f)
             prev = upsample_estimate(p)
             f = fuse(torch.cat([f, skip, prev], dim=1))
             p = prev + head(f)
             out.append(p)
-        return out
+            feats.append(f)
+        return (out, feats) if features else out
+
+    def forward_motion(self, x, freeze_flow=False):
+        """The level estimates (as `forward`) and the motion head's logit at the input's
+        resolution, N x 1 x H x W (bilinear from 1/4). `freeze_flow`: no gradient reaches the
+        flow network."""
+        if self.motion is None:
+            raise ValueError("this network has no motion head: build it with motion=True")
+        with torch.set_grad_enabled(torch.is_grad_enabled() and not freeze_flow):
+            out, feats = self.forward(x, features=True)
+        logit = self.motion(feats[1], feats[2], out[2])
+        return out, F.interpolate(logit, scale_factor=4.0, mode="bilinear", align_corners=False)
 
 
-def build(variant):
+def build(variant, motion=False):
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}: use one of {', '.join(VARIANTS)}")
-    return MinNavFlowNet(VARIANTS[variant])
+    return MinNavFlowNet(VARIANTS[variant], motion)
 
 
 class ExportWrapper(nn.Module):
     """The deployed model: the finest level only, N x 4 x H x W =
-    (flow_x, flow_y, log_sigma_x, log_sigma_y), flow in input pixels, log_sigma = log(softplus(U) + 1e-3)."""
+    (flow_x, flow_y, log_sigma_x, log_sigma_y), flow in input pixels, log_sigma = log(softplus(U) + 1e-3);
+    with a motion head N x 5 x H x W, the fifth channel the head's logit (moving_logit)."""
 
     def __init__(self, net):
         super().__init__()
         self.net = net
 
     def forward(self, x):
-        p = self.net(x)[-1]
+        if self.net.motion is not None:
+            out, logit = self.net.forward_motion(x)
+            p = out[-1]
+        else:
+            p, logit = self.net(x)[-1], None
         log_sigma = torch.log(F.softplus(p[:, 2:]) + SIGMA_EPS)
-        return torch.cat([p[:, :2], log_sigma], dim=1)
+        parts = [p[:, :2], log_sigma] + ([] if logit is None else [logit])
+        return torch.cat(parts, dim=1)
 
 
 def count_params(net):

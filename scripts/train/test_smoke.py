@@ -54,6 +54,21 @@ def shifted_pair(rng, w, h, dx, dy):
     return f1, f2, flow
 
 
+def run_eval(*argv):
+    """eval_onnx.py's printed report for these arguments."""
+    import contextlib
+    import io
+
+    buf, saved = io.StringIO(), sys.argv
+    sys.argv = ["eval_onnx.py", *argv]
+    try:
+        with contextlib.redirect_stdout(buf):
+            eval_onnx.main()
+    finally:
+        sys.argv = saved
+    return buf.getvalue()
+
+
 def write_dataset(root, n_train=6, n_val=2, w=64, h=48, seed=0):
     rng = np.random.default_rng(seed)
     pairs = []
@@ -347,6 +362,67 @@ class TrainAndExport(unittest.TestCase):
         with self.assertRaises(SystemExit):
             train.parse_args(["--data", self.data, "--run-dir", runs["plain"], "--moving-sigma-px", "-1"])
 
+    def test_the_motion_head_trains_alone_and_exports_a_fifth_channel(self):
+        # A plain model, exported; a --motion run from it on pairs marked as the 3-D generator's
+        # with a moving square: the flow weights stay the model's, the export has a fifth
+        # channel whose first four equal the plain model's output, and the evaluator's motion
+        # gates read it.
+        plain_run, motion_run = os.path.join(self.tmp, "plain"), os.path.join(self.tmp, "motion")
+        self.run_train(plain_run, 2)
+        plain = os.path.join(self.tmp, "plain.onnx")
+        export.main(["--checkpoint", os.path.join(plain_run, "checkpoints", "best.pt"), "--out", plain])
+        with self.assertRaises(SystemExit):  # the shift pairs are no 3-D pairs: nothing to learn from
+            self.run_train(motion_run, 4, extra=["--motion", "--init-onnx", plain])
+        shutil.rmtree(motion_run, ignore_errors=True)
+        man = os.path.join(self.data, "manifest.json")
+        with open(man) as f:
+            m = json.load(f)
+        for p in m["pairs"]:
+            p["generator"] = "sim"
+            mask = np.zeros((48, 64), np.uint8)
+            mask[10:30, 20:44] = 255
+            Image.fromarray(mask).save(os.path.join(self.data, p["id"], "moving.png"))
+        with open(man, "w") as f:
+            json.dump(m, f)
+        self.run_train(motion_run, 4, extra=["--motion", "--init-onnx", plain, "--lr", "1e-2"])
+        ck = torch.load(os.path.join(motion_run, "checkpoints", "last.pt"), weights_only=False)
+        self.assertEqual(ck["step"], 4)
+        ref = model.build("half")
+        train.init_from_onnx(ref, plain, "half")
+        for k, v in ref.state_dict().items():
+            self.assertTrue(torch.equal(v, ck["model"][k]), k)
+        fresh = model.build("half", motion=True).state_dict()
+        self.assertFalse(torch.equal(fresh["motion.out.weight"], ck["model"]["motion.out.weight"]), "the head learned nothing")
+        with open(os.path.join(motion_run, "log.jsonl")) as f:
+            vals = [json.loads(line) for line in f if '"val"' in line]
+        self.assertTrue(vals and all(np.isfinite(r["val_motion_loss"]) for r in vals))
+        out = os.path.join(self.tmp, "motion.onnx")
+        export.main(["--checkpoint", os.path.join(motion_run, "checkpoints", "last.pt"), "--out", out])
+        meta = {p.key: p.value for p in onnx.load(out).metadata_props}
+        self.assertEqual(meta["minnav.output_layout"], "flow_x,flow_y,log_sigma_x,log_sigma_y,moving_logit")
+        x = np.random.default_rng(3).random((1, 6, 48, 64)).astype(np.float32)
+        y5 = onnxruntime.InferenceSession(out, providers=["CPUExecutionProvider"]).run(None, {"frames": x})[0]
+        y4 = onnxruntime.InferenceSession(plain, providers=["CPUExecutionProvider"]).run(None, {"frames": x})[0]
+        self.assertEqual(y5.shape, (1, 5, 48, 64))
+        np.testing.assert_allclose(y5[:, :4], y4, atol=1e-5)
+        report = run_eval(out, self.data, "--split", "val", "--motion-gates", "1e-9,0.999999")
+        n_val = len(data.load_split(self.data, "val", log=None))
+        self.assertIn(f"motion probability over 1e-09 on 25+ static pixels in {n_val} of {n_val} pairs", report)
+        self.assertIn("recall 1.000", report.split("over 1e-09")[1].split("\n")[0])
+        # its fixture has the head's probability, as ONNX Runtime gives it
+        fx = os.path.join(self.tmp, "fixture")
+        ck_path = os.path.join(motion_run, "checkpoints", "last.pt")
+        fixture.main(["--checkpoint", ck_path, "--pair", os.path.join(self.data, "00000"), "--onnx", out, "--out", fx])
+        mv = data.read_flo(os.path.join(fx, "moving.flo"))
+        f1, f2 = (np.asarray(Image.open(os.path.join(fx, n))) for n in ("frame1.png", "frame2.png"))
+        x = np.concatenate([np.repeat(f[None], 3, axis=0) for f in (f1, f2)]).astype(np.float32)[None] / 255.0
+        y = onnxruntime.InferenceSession(out, providers=["CPUExecutionProvider"]).run(None, {"frames": x})[0][0]
+        self.assertLess(np.abs(1.0 / (1.0 + np.exp(-y[4])) - mv[:, :, 0]).max(), 1e-4)
+        with self.assertRaises(SystemExit):
+            train.parse_args(["--data", self.data, "--run-dir", motion_run, "--motion", "--moving-weight", "2"])
+        with self.assertRaises(ValueError):
+            model.build("half").forward_motion(torch.zeros(1, 6, 32, 48))
+
     def test_resume_matches_uninterrupted_run(self):
         a, b = os.path.join(self.tmp, "a"), os.path.join(self.tmp, "b")
         self.run_train(a, 4)
@@ -387,18 +463,7 @@ class TrainAndExport(unittest.TestCase):
             self.assertEqual(y.shape, (1, 4, h, w))
             self.assertTrue(np.isfinite(y).all())
         # the evaluator reads the model and the split; its EPE matches a direct computation
-        import contextlib
-        import io
-
-        buf = io.StringIO()
-        argv = sys.argv
-        sys.argv = ["eval_onnx.py", out, self.data, "--split", "val"]
-        try:
-            with contextlib.redirect_stdout(buf):
-                eval_onnx.main()
-        finally:
-            sys.argv = argv
-        reported = float(buf.getvalue().split("EPE ")[1].split()[0])
+        reported = float(run_eval(out, self.data, "--split", "val").split("EPE ")[1].split()[0])
         e_sum, n_sum = 0.0, 0
         for frames, flow, _ in data.load_split(self.data, "val", log=None):
             y = sess.run(None, {"frames": frames[None].astype(np.float32) / 255.0})[0]
@@ -406,16 +471,10 @@ class TrainAndExport(unittest.TestCase):
             e_sum, n_sum = e_sum + s, n_sum + n
         self.assertAlmostEqual(reported, e_sum / n_sum, places=3)
         # sigma gates: every sigma is above 0 and none above 1e6 (these pairs have no moving object)
-        buf = io.StringIO()
-        sys.argv = ["eval_onnx.py", out, self.data, "--split", "val", "--sigma-gates", "0,1e6"]
-        try:
-            with contextlib.redirect_stdout(buf):
-                eval_onnx.main()
-        finally:
-            sys.argv = argv
+        report = run_eval(out, self.data, "--split", "val", "--sigma-gates", "0,1e6")
         n_val = len(data.load_split(self.data, "val", log=None))
-        self.assertIn(f"sigma over 0 px on 25+ static pixels in {n_val} of {n_val} pairs", buf.getvalue())
-        self.assertIn(f"sigma over 1e+06 px on 25+ static pixels in 0 of {n_val} pairs", buf.getvalue())
+        self.assertIn(f"sigma over 0 px on 25+ static pixels in {n_val} of {n_val} pairs", report)
+        self.assertIn(f"sigma over 1e+06 px on 25+ static pixels in 0 of {n_val} pairs", report)
         diffs = export.compare(model.build("half").eval(), out, [(64, 48)])
         # an untrained net with other weights must not match: the comparison can fail
         self.assertGreater(max(diffs.values()), 1e-3)

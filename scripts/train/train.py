@@ -24,7 +24,7 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from data import BatchSampler, DataError, crop_to_multiple, load_split  # noqa: E402
-from loss import epe_sums, moving_sigma_loss, multiscale_loss  # noqa: E402
+from loss import epe_sums, motion_counts, motion_loss, moving_sigma_loss, multiscale_loss  # noqa: E402
 from model import SIZE_MULTIPLE, VARIANTS, build, count_params  # noqa: E402
 
 
@@ -76,7 +76,24 @@ def parse_args(argv=None):
     a.add_argument(
         "--moving-sigma-weight", type=float, default=1.0, help="weight of that hinge beside the likelihood loss"
     )
+    a.add_argument(
+        "--motion",
+        action="store_true",
+        help="train the motion head (model.MotionHead) on moving.png with the flow network frozen: "
+        "only the 3-D generator's pairs (their masks say which pixels move on their own), best "
+        "checkpoint by validation motion loss; --init-onnx a flow model to start from",
+    )
+    a.add_argument(
+        "--motion-pos-weight",
+        type=float,
+        default=10.0,
+        help="with --motion: weight of a moving pixel against a static one in the cross-entropy",
+    )
     args = a.parse_args(argv)
+    if not args.motion_pos_weight > 0:
+        a.error(f"--motion-pos-weight {args.motion_pos_weight} must be positive")
+    if args.motion and (args.moving_weight > 0 or args.moving_sigma_px > 0):
+        a.error("--motion trains the motion head alone (the flow is frozen): drop --moving-weight and --moving-sigma-px")
     for name in ("width", "height"):
         v = getattr(args, name)
         if v <= 0 or v % SIZE_MULTIPLE:
@@ -124,10 +141,13 @@ def init_from_onnx(net, path, variant):
         if i.name.startswith("net.")
     }
     own = net.state_dict()
-    missing = sorted(set(own) - set(weights))
+    # A motion head the file lacks keeps its initialisation (train.py --motion starts it there).
+    missing = sorted(k for k in set(own) - set(weights) if not k.startswith("motion."))
     if missing:
         raise InitError(f"{path} lacks {len(missing)} weights of the network (first: {missing[0]}): was it written by export.py?")
     for k, v in own.items():
+        if k not in weights:
+            continue
         if weights[k].shape != v.shape:
             raise InitError(f"{path}: {k} has shape {tuple(weights[k].shape)}, the network {tuple(v.shape)}")
         v.copy_(weights[k])
@@ -135,6 +155,25 @@ def init_from_onnx(net, path, variant):
         return int(meta.get("minnav.train_steps", "0"))
     except ValueError:
         raise InitError(f"{path}: metadata minnav.train_steps {meta['minnav.train_steps']!r} is not a step count")
+
+
+@torch.no_grad()
+def validate_motion(net, val, device, pos_weight):
+    """(mean motion loss, pixel precision, pixel recall at logit 0) over the 3-D pairs of `val`."""
+    net.eval()
+    l_sum, n, tp, fp, fn = 0.0, 0, 0, 0, 0
+    for frames, flow, entry in val:
+        if entry.get("generator") != "sim" or entry.get("moving") is None:
+            continue
+        fr, fl = crop_to_multiple(frames, flow, SIZE_MULTIPLE)
+        x = torch.from_numpy(np.ascontiguousarray(fr, np.float32)[None] / 255.0).to(device)
+        mv = torch.from_numpy(np.ascontiguousarray(entry["moving"][: fl.shape[1], : fl.shape[2]], np.float32)[None, None]).to(device)
+        _, logit = net.forward_motion(x)
+        l_sum, n = l_sum + float(motion_loss(logit, mv, pos_weight)), n + 1
+        a, b, c = motion_counts(logit, mv)
+        tp, fp, fn = tp + a, fp + b, fn + c
+    net.train()
+    return l_sum / max(n, 1), tp / max(tp + fp, 1), tp / max(tp + fn, 1)
 
 
 @torch.no_grad()
@@ -174,8 +213,9 @@ def main(argv=None):
     # channels-last: oneDNN's convolutions run about 25 % faster so on CPU (measured with
     # throughput.py's setup), same results up to float rounding order.
     cl = torch.channels_last
-    net = build(args.variant).to(device, memory_format=cl)
-    opt = torch.optim.Adam(net.parameters(), lr=args.lr)
+    net = build(args.variant, args.motion).to(device, memory_format=cl)
+    # With --motion only the head learns; the flow network's weights stay those it started from.
+    opt = torch.optim.Adam(net.motion.parameters() if args.motion else net.parameters(), lr=args.lr)
     step, best_epe = 0, float("inf")
     if args.resume:
         if not os.path.exists(last_path):
@@ -183,12 +223,16 @@ def main(argv=None):
         ck = torch.load(last_path, map_location=device, weights_only=False)
         if ck["variant"] != args.variant:
             sys.exit(f"error: {last_path} holds variant {ck['variant']}, not {args.variant}: pass --variant {ck['variant']}")
+        if bool(ck["args"].get("motion")) != args.motion:
+            fix = "drop --motion" if args.motion else "pass --motion"
+            sys.exit(f"error: {last_path} was trained {'without' if args.motion else 'with'} --motion: {fix}")
         net.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         for g in opt.param_groups:
             g["lr"] = args.lr
         step, best_epe = ck["step"], ck["best_val_epe"]
-        print(f"resumed from {last_path} at step {step} (best val EPE {best_epe:.4f})", flush=True)
+        best_what = "val motion loss" if args.motion else "val EPE"
+        print(f"resumed from {last_path} at step {step} (best {best_what} {best_epe:.4f})", flush=True)
     elif os.path.exists(last_path):
         sys.exit(f"error: {last_path} exists: pass --resume to continue it, or choose another --run-dir")
     elif args.init_onnx:
@@ -200,6 +244,11 @@ def main(argv=None):
 
     try:
         train = [p for d in args.data for p in load_split(d, "train")][: args.train_limit]
+        if args.motion:
+            # 2-D pairs' masks are all 0 though their layers move: they would teach the head nothing true.
+            train = [p for p in train if p[2].get("generator") == "sim"]
+            if not train:
+                raise DataError("--motion needs 3-D pairs (gen-data --kind sim or mixed) among --data")
         val = load_split(args.data[0], "val", args.val_count)
         sampler = BatchSampler(
             train, args.batch, args.width, args.height, args.seed, args.max_flow if args.max_flow > 0 else None
@@ -240,8 +289,14 @@ def main(argv=None):
         q = torch.from_numpy(yb).to(device)
         mv = torch.from_numpy(mb).to(device)
         w = 1.0 + args.moving_weight * mv if args.moving_weight > 0 else None
-        preds = net(x)
-        loss, levels = multiscale_loss(preds, q, w)
+        if args.motion:
+            preds, logit = net.forward_motion(x, freeze_flow=True)
+            loss = motion_loss(logit, mv, args.motion_pos_weight)
+            with torch.no_grad():
+                _, levels = multiscale_loss(preds, q)
+        else:
+            preds = net(x)
+            loss, levels = multiscale_loss(preds, q, w)
         if args.moving_sigma_px > 0:
             loss = loss + args.moving_sigma_weight * moving_sigma_loss(preds[-1], mv, q, args.moving_sigma_px)
         opt.zero_grad(set_to_none=True)
@@ -277,18 +332,30 @@ def main(argv=None):
             )
             t_last, n_last, run_loss, run_epe, run_levels = time.time(), 0, 0.0, 0.0, None
         if step % args.val_every == 0 or step == args.steps:
-            epe, vloss, epe_moving = validate(net, val, device)
-            improved = epe < best_epe
-            if improved:
-                best_epe = epe
-            rec = {"kind": "val", "step": step, "val_epe": epe, "val_loss": vloss, "time": time.time()}
-            moving_txt = ""
-            if epe_moving is not None:
-                rec["val_epe_moving"] = epe_moving
-                moving_txt = f" EPE on moving objects {epe_moving:.4f}"
+            if args.motion:
+                # The flow is frozen: the head's own loss picks the best checkpoint ("best_val_epe"
+                # then holds that loss).
+                mloss, prec, rec_ = validate_motion(net, val, device, args.motion_pos_weight)
+                improved = mloss < best_epe
+                if improved:
+                    best_epe = mloss
+                rec = {"kind": "val", "step": step, "val_motion_loss": mloss, "val_motion_precision": prec,
+                       "val_motion_recall": rec_, "time": time.time()}
+                msg = f"step {step}: val motion loss {mloss:.4f} (best {best_epe:.4f}) precision {prec:.3f} recall {rec_:.3f}"
+            else:
+                epe, vloss, epe_moving = validate(net, val, device)
+                improved = epe < best_epe
+                if improved:
+                    best_epe = epe
+                rec = {"kind": "val", "step": step, "val_epe": epe, "val_loss": vloss, "time": time.time()}
+                moving_txt = ""
+                if epe_moving is not None:
+                    rec["val_epe_moving"] = epe_moving
+                    moving_txt = f" EPE on moving objects {epe_moving:.4f}"
+                msg = f"step {step}: val EPE {epe:.4f} (best {best_epe:.4f}) val loss {vloss:.4f}{moving_txt}"
             log.write(json.dumps(rec) + "\n")
             log.flush()
-            print(f"step {step}: val EPE {epe:.4f} (best {best_epe:.4f}) val loss {vloss:.4f}{moving_txt}", flush=True)
+            print(msg, flush=True)
             if improved:
                 checkpoint(best_path)
             checkpoint(last_path)

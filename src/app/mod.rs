@@ -121,6 +121,12 @@ pub fn downsample_flow(f: &FlowField, k: usize) -> FlowField {
         v,
         sigma_u: su,
         sigma_v: sv,
+        // The block's mean probability, as the flow's mean (the sum reduction over k^3).
+        moving: if f.moving.is_empty() {
+            Vec::new()
+        } else {
+            reduce(&f.moving, true).into_iter().map(|p| (p * kf).clamp(0.0, 1.0)).collect()
+        },
     }
 }
 
@@ -640,6 +646,7 @@ mod tests {
             v: (0..w * h).map(|i| (i % w) as f32).collect(),
             sigma_u: vec![0.4; w * h],
             sigma_v: vec![0.4; w * h],
+            moving: Vec::new(),
         };
         f.sigma_u[w + 1] = 8.0;
         let d = downsample_flow(&f, 2);
@@ -673,6 +680,7 @@ mod tests {
                 v: vec![0.0; n],
                 sigma_u: vec![0.1; n],
                 sigma_v: vec![0.1; n],
+                moving: Vec::new(),
             })
         }
     }

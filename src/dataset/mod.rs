@@ -107,6 +107,10 @@ pub struct GenOptions {
     /// exceed 1, and the others keep the pairs they have at 0.
     #[serde(default)]
     pub cruise_fraction: f64,
+    /// Share of 3-D pairs with the camera before or in a gap wall's hole, looking through it
+    /// (`scene3d::PairKind::pass`); drawn on its own, the others keep the pairs they have at 0.
+    #[serde(default)]
+    pub pass_fraction: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -198,6 +202,9 @@ impl GenOptions {
                 "the two shares must add up to 1 or less",
             );
         }
+        if !(0.0..=1.0).contains(&self.pass_fraction) {
+            return bad(format!("--pass-fraction {}", self.pass_fraction), "must lie in [0, 1]");
+        }
         if !(0.0..=1.0).contains(&self.approach_fraction) {
             return bad(format!("--approach-fraction {}", self.approach_fraction), "must lie in [0, 1]");
         }
@@ -261,6 +268,7 @@ impl GenOptions {
                     creep: self.creep_fraction > 0.0 && u < self.creep_fraction,
                     cruise: self.cruise_fraction > 0.0 && u >= self.creep_fraction && u < self.creep_fraction + self.cruise_fraction,
                     approach: self.approach_fraction > 0.0 && self.stream(index, 6).unit() < self.approach_fraction,
+                    pass: self.pass_fraction > 0.0 && self.stream(index, 7).unit() < self.pass_fraction,
                 };
                 let (s, m) = scene3d::sample(&mut rng, self.width, self.height, self.hfov_deg, ss, kind);
                 motion = Some(format!("{m:?}").to_lowercase());
@@ -417,6 +425,7 @@ mod tests {
             creep_fraction: 0.0,
             approach_fraction: 0.0,
             cruise_fraction: 0.0,
+            pass_fraction: 0.0,
         }
     }
 
@@ -550,6 +559,7 @@ mod tests {
         let e = GenOptions {
             creep_fraction: 0.6,
             cruise_fraction: 0.6,
+            pass_fraction: 0.0,
             ..opts(Kind::Sim, 1)
         }
         .validate()
@@ -566,6 +576,7 @@ mod tests {
         };
         let with = GenOptions {
             cruise_fraction: 0.4,
+            pass_fraction: 0.0,
             ..creep.clone()
         };
         let (mut cruise, mut kept) = (0, 0);

@@ -52,6 +52,39 @@ pub struct PairKind {
     pub cruise: bool,
     /// At least one moving object, all thrown at the camera.
     pub approach: bool,
+    /// The camera before or in a gap wall's hole, looking through it, as the navigator passes
+    /// one: the hole's rim, where the far scene shows behind the near wall, is static however
+    /// much its flow differs from the wall's (where the scenario has a gap wall).
+    pub pass: bool,
+}
+
+/// A camera position before a gap wall's hole (or up to 0.3 m into it), within 0.7 of the way
+/// from its centre to its rim, where the scene has a gap wall.
+fn before_a_hole(rng: &mut Rng, scene: &Scene) -> Option<Point3<f64>> {
+    let walls: Vec<(f64, &Vec<[f64; 2]>)> = scene
+        .objects
+        .iter()
+        .filter_map(|o| match &o.shape {
+            Shape::Wall { x, hole, .. } if !hole.is_empty() => Some((*x, hole)),
+            _ => None,
+        })
+        .collect();
+    if walls.is_empty() {
+        return None;
+    }
+    let (x, hole) = walls[rng.index(walls.len())];
+    let n = hole.len() as f64;
+    let (yc, hc) = (
+        hole.iter().map(|p| p[0]).sum::<f64>() / n,
+        hole.iter().map(|p| p[1]).sum::<f64>() / n,
+    );
+    let rim = hole[rng.index(hole.len())];
+    let f = rng.range(0.0, 0.7);
+    Some(Point3::new(
+        x - rng.range(-0.3, 2.5),
+        yc + f * (rim[0] - yc),
+        -(hc + f * (rim[1] - hc)),
+    ))
 }
 
 /// Everything needed to render and check one pair.
@@ -126,7 +159,12 @@ fn shifted(o: &Object, d: Vector3<f64>) -> Object {
 /// A random pose, motion and set of moving objects, of the class `kind` names (else one of the
 /// ego-motion classes other than creep and cruise).
 pub fn setup(rng: &mut Rng, k: &Intrinsics, kind: PairKind) -> Setup {
-    let PairKind { creep, cruise, approach } = kind;
+    let PairKind {
+        creep,
+        cruise,
+        approach,
+        pass,
+    } = kind;
     let cruise = cruise && !creep;
     let scenario = Scenario::generate(rng.next_u64());
     let mut scene = Scene::from_scenario(&scenario);
@@ -145,7 +183,14 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics, kind: PairKind) -> Setup {
             break;
         }
     }
-    let yaw = if rng.unit() < 0.7 {
+    let at_hole = pass.then(|| before_a_hole(rng, &scene)).flatten().filter(|p| clear(&scene, p));
+    if let Some(p) = at_hole {
+        pos = p;
+    }
+    let yaw = if at_hole.is_some() {
+        // Looking through the hole, as the navigator does once aligned.
+        gauss(rng) * 0.15
+    } else if rng.unit() < 0.7 {
         gauss(rng) * 0.45
     } else {
         rng.range(-std::f64::consts::PI, std::f64::consts::PI)
@@ -349,6 +394,7 @@ mod tests {
         creep: false,
         cruise: false,
         approach: true,
+        pass: false,
     };
 
     /// Nearest hit of the ray from `o` along `d` in `scene`: (ray parameter, object index).
@@ -447,6 +493,46 @@ mod tests {
         assert!(with_moving >= 12, "{with_moving} of 16 pairs with a moving object");
         // Without it the directions are random: some objects move away.
         assert!(random_shares.iter().any(|c| *c < 0.0), "{random_shares:?}");
+    }
+
+    #[test]
+    fn pass_pairs_look_through_a_gap_walls_hole_from_before_it() {
+        let k = Intrinsics::from_hfov(64, 48, 80.0);
+        let (mut walled, mut through) = (0, 0);
+        for seed in 0..24 {
+            let plain = setup(&mut Rng::new(seed), &k, PairKind::default());
+            let s = setup(
+                &mut Rng::new(seed),
+                &k,
+                PairKind {
+                    pass: true,
+                    ..PairKind::default()
+                },
+            );
+            let walls: Vec<(f64, Vec<[f64; 2]>)> = s
+                .scene_a
+                .objects
+                .iter()
+                .filter_map(|o| match &o.shape {
+                    Shape::Wall { x, hole, .. } => Some((*x, hole.clone())),
+                    _ => None,
+                })
+                .collect();
+            let p = s.pose_a.position_ned_m;
+            let Some((x, hole)) = walls.iter().find(|(x, _)| (x - 2.5..=x + 0.3).contains(&p.x)) else {
+                // Without a gap wall (or without room clear of obstacles there) a pair is as before.
+                assert_eq!(p, plain.pose_a.position_ned_m, "seed {seed}");
+                continue;
+            };
+            walled += 1;
+            // The optical axis goes through the hole where it meets the wall's plane.
+            let ahead = s.pose_a.camera_vec_to_world(&Vector3::z());
+            assert!(ahead.x > 0.8, "seed {seed}: looking along {ahead:?}");
+            let at = p + ahead * ((x - p.x) / ahead.x);
+            through += usize::from(crate::sim::scene::point_in_polygon(at.y, -at.z, hole));
+        }
+        assert!(walled >= 12, "{walled} of 24 pairs before a hole");
+        assert!(through * 10 >= walled * 7, "{through} of {walled} look through the hole");
     }
 
     #[test]

@@ -86,6 +86,7 @@ pub fn forward_backward(fwd: &[Vec2f], bwd: &[Vec2f], w: usize, h: usize, gain: 
         v,
         sigma_u: su,
         sigma_v: sv,
+        moving: Vec::new(),
     }
 }
 

@@ -28,6 +28,10 @@ pub struct FlowField {
     pub v: Vec<f32>,
     pub sigma_u: Vec<f32>,
     pub sigma_v: Vec<f32>,
+    /// Per pixel, the probability (0..1) that it lies on an object that moves on its own, from
+    /// a network with a motion head (`moving_logit` in its output layout); empty where the
+    /// source gives none.
+    pub moving: Vec<f32>,
 }
 
 impl FlowField {
@@ -44,7 +48,14 @@ impl FlowField {
             v: vec![v; n],
             sigma_u: vec![sigma; n],
             sigma_v: vec![sigma; n],
+            moving: Vec::new(),
         }
+    }
+
+    /// The probability that pixel `i` lies on an independently moving object, where the
+    /// source estimates it.
+    pub fn moving_at(&self, i: usize) -> Option<f32> {
+        self.moving.get(i).copied()
     }
 
     pub fn magnitude(&self, i: usize) -> f32 {
@@ -66,6 +77,17 @@ impl FlowField {
                 "expected {n} values per channel for {}x{}",
                 self.width, self.height
             )));
+        }
+        if !(self.moving.is_empty() || self.moving.len() == n) {
+            return Err(FlowError::Shape(format!(
+                "expected 0 or {n} moving-object probabilities for {}x{}, got {}",
+                self.width,
+                self.height,
+                self.moving.len()
+            )));
+        }
+        if let Some(p) = self.moving.iter().find(|p| !(0.0..=1.0).contains(*p)) {
+            return Err(FlowError::Shape(format!("a moving-object probability is {p}, outside 0..1")));
         }
         let bad = [&self.u, &self.v, &self.sigma_u, &self.sigma_v]
             .iter()

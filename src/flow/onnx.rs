@@ -20,7 +20,8 @@
 //! - `minnav.output_layout`: the output's channel names, comma-separated, e.g.
 //!   `flow_x,flow_y,log_sigma_x,log_sigma_y`. Needs `flow_x`, `flow_y` (pixels of the input,
 //!   frame 1 to frame 2) and either `log_sigma_x`, `log_sigma_y` (sigma = exp) or `sigma_x`,
-//!   `sigma_y` (pixels).
+//!   `sigma_y` (pixels). Optional `moving_logit` (a motion head): its sigmoid is the flow's
+//!   probability of independent motion per pixel ([`FlowField::moving`]).
 //! - optional `minnav.size_multiple` (default 32): H and W are padded (edge pixels repeated, at
 //!   the bottom and right) to a multiple of it, and the output is cropped back.
 //!
@@ -113,6 +114,9 @@ pub struct Layout {
     pub sigma_y: usize,
     /// The sigma channels hold log(sigma).
     pub log_sigma: bool,
+    /// The motion head's channel (`moving_logit`: the logit that the pixel lies on an object
+    /// that moves on its own), where the model has one.
+    pub moving_logit: Option<usize>,
 }
 
 impl Layout {
@@ -139,6 +143,7 @@ impl Layout {
             sigma_x: sx,
             sigma_y: sy,
             log_sigma: log,
+            moving_logit: find("moving_logit"),
         })
     }
 }
@@ -380,8 +385,10 @@ impl OnnxFlow {
         &self.info
     }
 
-    /// Run the network on two 8-bit frames: (u, v, sigma_u, sigma_v) at the frames' size.
-    pub fn infer(&mut self, a: &[u8], b: &[u8], w: usize, h: usize) -> Result<[Vec<f32>; 4], FlowError> {
+    /// Run the network on two 8-bit frames: (u, v, sigma_u, sigma_v) at the frames' size, and
+    /// the probability of independent motion per pixel (sigmoid of `moving_logit`; empty where
+    /// the model has no such channel).
+    pub fn infer(&mut self, a: &[u8], b: &[u8], w: usize, h: usize) -> Result<([Vec<f32>; 4], Vec<f32>), FlowError> {
         let m = self.info.size_multiple;
         let (pw, ph) = (w.div_ceil(m) * m, h.div_ceil(m) * m);
         let c = self.info.frame_channels;
@@ -446,7 +453,10 @@ impl OnnxFlow {
         if out[2].iter().chain(&out[3]).any(|s| !s.is_finite() || *s < 0.0) {
             return Err(FlowError::NotFinite);
         }
-        Ok(out)
+        let moving = l
+            .moving_logit
+            .map_or_else(Vec::new, |ch| crop(ch, &|x: f32| 1.0 / (1.0 + (-x).exp())));
+        Ok((out, moving))
     }
 }
 
@@ -552,7 +562,7 @@ impl FlowEstimator for OnnxFlow {
     fn estimate(&mut self, pair: &FramePair) -> Result<FlowField, FlowError> {
         let (a, b) = (pair.prev, pair.next);
         pair.check_sizes()?;
-        let [u, v, sigma_u, sigma_v] = self.infer(a.data, b.data, a.width, a.height)?;
+        let ([u, v, sigma_u, sigma_v], moving) = self.infer(a.data, b.data, a.width, a.height)?;
         let f = FlowField {
             width: a.width,
             height: a.height,
@@ -562,6 +572,7 @@ impl FlowEstimator for OnnxFlow {
             v,
             sigma_u,
             sigma_v,
+            moving,
         };
         f.check()?;
         Ok(f)
@@ -593,8 +604,11 @@ mod tests {
             (l.channels, l.flow_x, l.flow_y, l.sigma_x, l.sigma_y, l.log_sigma),
             (4, 0, 1, 2, 3, true)
         );
+        assert_eq!(l.moving_logit, None);
         let l = Layout::parse("sigma_y, sigma_x, flow_y, flow_x").unwrap();
         assert_eq!((l.flow_x, l.flow_y, l.sigma_x, l.sigma_y, l.log_sigma), (3, 2, 1, 0, false));
+        let l = Layout::parse("flow_x,flow_y,log_sigma_x,log_sigma_y,moving_logit").unwrap();
+        assert_eq!((l.channels, l.moving_logit), (5, Some(4)));
         assert!(Layout::parse("flow_x,flow_y").unwrap_err().contains("sigma"));
         assert!(Layout::parse("flow_x,flow_x,flow_y,sigma_x,sigma_y").unwrap_err().contains("twice"));
     }

@@ -62,6 +62,7 @@ impl FlowEstimator for OracleFlow {
             v: tf.v.clone(),
             sigma_u: sigma.clone(),
             sigma_v: sigma,
+            moving: Vec::new(),
         };
         f.check()?;
         Ok(f)

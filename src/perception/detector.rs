@@ -428,6 +428,9 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
             let d2 = d[i][0] * d[i][0] + d[i][1] * d[i][1];
             let m2 = (flow.u[i] * flow.u[i] + flow.v[i] * flow.v[i]) as f64;
             let allowed2 = thresh2.max(rel2 * d2).max(measured_rel2 * m2);
+            if let Some(p) = flow.moving_at(i).filter(|_| cfg.min_moving_prob > 0.0) {
+                return inside && stays && p >= cfg.min_moving_prob as f32;
+            }
             let alone = cfg.min_sigma_alone_px > 0.0 && sigma > cfg.min_sigma_alone_px as f32;
             inside && stays && (loom[i] || alone || (uncertain && (joins || a * a + b * b > allowed2)))
         })
@@ -634,6 +637,7 @@ mod tests {
             v: vec![0.0; n],
             sigma_u: vec![0.1; n],
             sigma_v: vec![0.1; n],
+            moving: Vec::new(),
         };
         if let Some((cx, cy)) = at {
             for r in cy - 5..cy + 5 {
@@ -785,6 +789,36 @@ mod tests {
         assert_eq!(got[0].bbox_px, [60, 40, 72, 52]);
         d.min_sigma_alone_px = 6.5;
         assert!(blobs(&f, &k, &EGO, &d).is_empty(), "sigma under the gate");
+    }
+
+    #[test]
+    fn with_min_moving_prob_the_motion_heads_pixels_are_the_candidates_in_place_of_the_flow_tests() {
+        // Two regions: one the flow tests find (flow across the epipolar direction, uncertain)
+        // but the motion head calls static, one whose flow is the scene's but the head calls
+        // moving.
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut f = flow_with_blob(0.0, Some((100, 60)));
+        f.moving = vec![0.02; f.width * f.height];
+        for r in 30..40 {
+            for c in 40..52 {
+                f.moving[r * f.width + c] = 0.9;
+            }
+        }
+        assert_eq!(cfg.detector.min_moving_prob, 0.0, "off by default");
+        let got = blobs(&f, &k, &EGO, &cfg.detector);
+        assert_eq!(got.len(), 1, "off: the flow tests' blob alone, {got:?}");
+        assert_eq!(got[0].bbox_px, [95, 55, 105, 65]);
+        let mut d = cfg.detector.clone();
+        d.min_moving_prob = 0.5;
+        let got = blobs(&f, &k, &EGO, &d);
+        assert_eq!(got.len(), 1, "{got:?}");
+        assert_eq!(got[0].bbox_px, [40, 30, 52, 40], "the head's region, not the flow's");
+        d.min_moving_prob = 0.95;
+        assert!(blobs(&f, &k, &EGO, &d).is_empty(), "the head not that sure");
+        // A flow without the channel keeps the flow tests.
+        f.moving.clear();
+        assert_eq!(blobs(&f, &k, &EGO, &d)[0].bbox_px, [95, 55, 105, 65]);
     }
 
     #[test]

@@ -480,6 +480,7 @@ mod tests {
             v: vec![0.0; n],
             sigma_u: vec![0.1; n],
             sigma_v: vec![0.1; n],
+            moving: Vec::new(),
         };
         for r in 0..h {
             for c in 0..w {
@@ -567,6 +568,7 @@ mod tests {
             v: vec![0.0; n],
             sigma_u: vec![0.1; n],
             sigma_v: vec![0.1; n],
+            moving: Vec::new(),
         }
     }
 

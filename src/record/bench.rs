@@ -126,6 +126,7 @@ pub fn run(o: &BenchRecordOptions) -> Result<BenchRecordReport> {
         v: (0..n).map(|i| (i as f32 * 0.007).cos()).collect(),
         sigma_u: vec![0.05; n],
         sigma_v: vec![0.05; n],
+        moving: Vec::new(),
     };
     let intr = Intrinsics::from_hfov(o.flow_width, o.flow_height, 80.0);
     // Events on one virtual clock, run in order; paced against the wall clock.

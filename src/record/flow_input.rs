@@ -6,8 +6,9 @@
 //! Layout (all little-endian): `b"MNFI"`, version `u32` (2), width `u32`, height `u32`, `t`
 //! and `dt_s` `f64`, intrinsics `fx fy cx cy` `f64`, ego velocity (camera frame, m/s) and
 //! angular velocity (rad/s) `f64` x 3 each, then `u`, `v`, `sigma_u`, `sigma_v` as `f32` x
-//! width*height each, byte-planed: per channel, the first byte of every value, then the
-//! second, and so on. The bits are unchanged; the planes of exponents and high mantissa bytes
+//! width*height each, then, where the flow carries it (a network with a motion head), `moving`
+//! (the probability of independent motion) as a fifth such channel; the message's length says
+//! which. Byte-planed: per channel, the first byte of every value, then the second, and so on. The bits are unchanged; the planes of exponents and high mantissa bytes
 //! are smooth, which the chunk compression squeezes to a fraction (the plain layout barely
 //! compresses).
 
@@ -43,7 +44,9 @@ pub enum FlowInputError {
         "perception input version {0} is not supported (this build reads version 2): replay it with the MinNav version that recorded it"
     )]
     Version(u32),
-    #[error("perception input claims {width}x{height} pixels, which needs {need} bytes, but it has {len}")]
+    #[error(
+        "perception input claims {width}x{height} pixels, which needs {need} bytes (or 4 more per pixel with the motion channel), but it has {len}"
+    )]
     Size { width: u32, height: u32, need: u64, len: usize },
     #[error("perception input is not valid: {0}")]
     Invalid(String),
@@ -76,7 +79,8 @@ pub fn encode(input: &FlowInput) -> Vec<u8> {
     for s in scalars {
         out.extend_from_slice(&s.to_le_bytes());
     }
-    for ch in [&f.u, &f.v, &f.sigma_u, &f.sigma_v] {
+    let moving = (f.moving.len() == n).then_some(&f.moving);
+    for ch in [&f.u, &f.v, &f.sigma_u, &f.sigma_v].into_iter().chain(moving) {
         // A short channel (never produced by a valid estimator) is padded so the size holds.
         let value = |i: usize| ch.get(i).copied().unwrap_or(f32::NAN).to_le_bytes();
         for plane in 0..4 {
@@ -107,7 +111,8 @@ pub fn decode(b: &[u8]) -> Result<FlowInput, FlowInputError> {
     let (width, height) = (u32_at(8), u32_at(12));
     let n = u64::from(width) * u64::from(height);
     let need = HEADER_BYTES as u64 + 16 * n;
-    if n == 0 || n > MAX_PIXELS as u64 || need != b.len() as u64 {
+    let with_moving = b.len() as u64 == need + 4 * n;
+    if n == 0 || n > MAX_PIXELS as u64 || (need != b.len() as u64 && !with_moving) {
         return Err(FlowInputError::Size {
             width,
             height,
@@ -140,6 +145,7 @@ pub fn decode(b: &[u8]) -> Result<FlowInput, FlowInputError> {
             v: channel(1),
             sigma_u: channel(2),
             sigma_v: channel(3),
+            moving: if with_moving { channel(4) } else { Vec::new() },
         },
         intrinsics: Intrinsics {
             width: w,
@@ -176,6 +182,7 @@ mod tests {
                 v: ramp(1.0),
                 sigma_u: ramp(2.0),
                 sigma_v: ramp(3.0),
+                moving: Vec::new(),
             },
             intrinsics: Intrinsics::from_hfov(w, h, 80.0),
             ego: EgoMotion {
@@ -191,6 +198,22 @@ mod tests {
         let b = encode(&s);
         assert_eq!(b.len(), HEADER_BYTES + 16 * 15);
         assert_eq!(decode(&b).unwrap(), s);
+    }
+
+    #[test]
+    fn the_motion_channel_round_trips_and_a_bad_one_is_refused() {
+        let mut s = sample();
+        s.flow.moving = (0..15).map(|i| i as f32 / 14.0).collect();
+        let b = encode(&s);
+        assert_eq!(b.len(), HEADER_BYTES + 20 * 15);
+        assert_eq!(decode(&b).unwrap(), s);
+        s.flow.moving[2] = 1.5;
+        let e = decode(&encode(&s)).unwrap_err();
+        assert!(matches!(e, FlowInputError::Invalid(_)), "{e}");
+        assert!(matches!(
+            decode(&b[..b.len() - 2]),
+            Err(FlowInputError::Size { width: 5, height: 3, .. })
+        ));
     }
 
     #[test]
