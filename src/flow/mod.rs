@@ -52,12 +52,6 @@ impl FlowField {
         }
     }
 
-    /// The probability that pixel `i` lies on an independently moving object, where the
-    /// source estimates it.
-    pub fn moving_at(&self, i: usize) -> Option<f32> {
-        self.moving.get(i).copied()
-    }
-
     pub fn magnitude(&self, i: usize) -> f32 {
         self.u[i].hypot(self.v[i])
     }

@@ -412,6 +412,8 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
     // the epipolar lines, so its rim fails the first test too (seeds 132 and 148: the threat
     // was confirmed 0.35 and 0.4 s sooner with the rim).
     let near_loom = loom.contains(&true).then(|| dilate(&loom, w, h, 2));
+    // With a motion head's probabilities and `min_moving_prob`, those replace the flow tests.
+    let head = (cfg.min_moving_prob > 0.0 && flow.moving.len() == w * h).then_some(cfg.min_moving_prob as f32);
     let hot: Vec<bool> = (0..w * h)
         .map(|i| {
             let (c, r) = (i % w, i / w);
@@ -421,6 +423,9 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
                 let b = border as f32;
                 x >= b && y >= b && x < (w - border) as f32 && y < (h - border) as f32
             };
+            if let Some(min_p) = head {
+                return inside && stays && flow.moving[i] >= min_p;
+            }
             let [a, b] = indep[i];
             let sigma = flow.sigma(i);
             let uncertain = sigma > cfg.min_sigma_px as f32;
@@ -428,9 +433,6 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
             let d2 = d[i][0] * d[i][0] + d[i][1] * d[i][1];
             let m2 = (flow.u[i] * flow.u[i] + flow.v[i] * flow.v[i]) as f64;
             let allowed2 = thresh2.max(rel2 * d2).max(measured_rel2 * m2);
-            if let Some(p) = flow.moving_at(i).filter(|_| cfg.min_moving_prob > 0.0) {
-                return inside && stays && p >= cfg.min_moving_prob as f32;
-            }
             let alone = cfg.min_sigma_alone_px > 0.0 && sigma > cfg.min_sigma_alone_px as f32;
             inside && stays && (loom[i] || alone || (uncertain && (joins || a * a + b * b > allowed2)))
         })
