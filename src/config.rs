@@ -90,6 +90,12 @@ pub struct SimConfig {
     /// Empty (the default, and for configs written before the key): none.
     #[serde(default)]
     pub oracle_for: Vec<PerceptionPart>,
+    /// Ablation: the flow's motion channel (`FlowField::moving`) is the renderer's mask of the
+    /// pixels on objects that moved between the two frames, 1 on them and 0 elsewhere: what a
+    /// perfect motion head would give, read by the detector where `min_moving_prob` is set.
+    /// False (the default, and for configs written before the key): the estimator's own.
+    #[serde(default)]
+    pub oracle_motion: bool,
 }
 
 /// The three consumers of flow in MinNav's perception.
@@ -764,6 +770,9 @@ impl Config {
         if !self.sim.oracle_for.is_empty() {
             return Err("sim.oracle_for is the simulator's ablation: it needs the renderer's true flow. Fix: set it to []".into());
         }
+        if self.sim.oracle_motion {
+            return Err("sim.oracle_motion is the simulator's ablation: it needs the renderer's objects. Fix: set it to false".into());
+        }
         let d = &self.detector;
         let rejections = [
             ("detector", Some(d.min_static_rejection)),
@@ -1299,6 +1308,7 @@ mod tests {
             "accumulate_frames",
             "baseline_frames",
             "oracle_for",
+            "oracle_motion",
             "from_summed_flow",
             "confirm_frames",
             "confirm_window_s",
@@ -1324,7 +1334,7 @@ mod tests {
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);
         assert_eq!(o.flow.refit_search_px, 8.0);
         assert_eq!(o.free_space.baseline_frames, 1);
-        assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow);
+        assert!(o.sim.oracle_for.is_empty() && !o.memory.from_summed_flow && !o.sim.oracle_motion);
         assert_eq!((o.memory.confirm_frames, o.memory.confirm_window_s), (1, 0.0));
         assert_eq!((o.memory.clear_margin_m, o.memory.clear_sigmas), (0.0, 2.0));
         assert_eq!(o.memory.min_parallax_sigmas, 0.0);
@@ -1377,6 +1387,10 @@ mod tests {
         let e = c.simulator_only_keys().unwrap_err();
         assert!(e.contains("sim.oracle_for") && e.contains("[]"), "{e}");
         c.sim.oracle_for.clear();
+        c.sim.oracle_motion = true;
+        let e = c.simulator_only_keys().unwrap_err();
+        assert!(e.contains("sim.oracle_motion") && e.contains("false"), "{e}");
+        c.sim.oracle_motion = false;
         c.detector.min_static_rejection = 1.5;
         let e = c.simulator_only_keys().unwrap_err();
         assert!(

@@ -209,6 +209,16 @@ pub fn true_flow(a: &Frame, b: &Frame) -> TrueFlow {
     }
 }
 
+/// Per pixel of `a`, whether it sees an object that moved between `a` and `b` (its texture
+/// origin differs): the independent motion a perfect motion head would mark, as the dataset's
+/// `moving.png` does. The simulator's `sim.oracle_motion` ablation feeds it to the detector.
+pub fn moving_mask(a: &Frame, b: &Frame) -> Vec<bool> {
+    a.object
+        .iter()
+        .map(|&o| o != u16::MAX && a.origins.get(o as usize) != b.origins.get(o as usize))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -276,6 +286,33 @@ mod tests {
             }
         }
         assert!(checked > 50);
+    }
+
+    #[test]
+    fn the_moving_mask_marks_the_pixels_of_an_object_that_moved_and_nothing_else() {
+        let k = Intrinsics::from_hfov(64, 48, 90.0);
+        let r = Renderer::new(k);
+        let mut scene = plane_scene();
+        let ball = |c: Point3<f64>| Object {
+            shape: Shape::Sphere { centre: c, r: 0.5 },
+            texture: Texture::Leather,
+            category: Category::Dynamic,
+            origin: c,
+            bounds: Some((c - Vector3::repeat(0.5), c + Vector3::repeat(0.5))),
+        };
+        scene.objects.push(ball(Point3::new(3.0, 0.0, -1.0)));
+        let pose = Pose::new(Point3::new(0.0, 0.0, -1.0), attitude_from_accel(&Vector3::zeros(), 0.0));
+        let fa = r.render(&scene, &pose, 0.0, false, true);
+        let still = r.render(&scene, &pose, 0.05, false, true);
+        assert!(moving_mask(&fa, &still).iter().all(|m| !m), "nothing moved");
+        scene.objects[1] = ball(Point3::new(2.9, 0.1, -1.0));
+        let fb = r.render(&scene, &pose, 0.05, false, true);
+        let mask = moving_mask(&fa, &fb);
+        let on_ball = fa.object.iter().filter(|&&o| o == 1).count();
+        assert!(on_ball > 20, "the ball is in view: {on_ball} px");
+        for (i, &m) in mask.iter().enumerate() {
+            assert_eq!(m, fa.object[i] == 1, "pixel {i}");
+        }
     }
 
     #[test]

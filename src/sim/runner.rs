@@ -265,7 +265,10 @@ pub fn run_recorded(
                     truth: Some(&truth),
                 };
                 match est.estimate(&pair) {
-                    Ok(flow) => {
+                    Ok(mut flow) => {
+                        if cfg.sim.oracle_motion {
+                            flow.moving = oracle_motion(&crate::sim::render::moving_mask(prev, &frame), &intr, &flow);
+                        }
                         // Mean velocity over the interval the flow spans (telemetry), in the
                         // camera frame; rotation as a gyro integrates it.
                         let ego = ego_between(prev, &frame);
@@ -463,6 +466,25 @@ fn pilot_config(cfg: &Config, flow: FlowKind) -> Config {
 
 /// The camera's mean velocity (telemetry) from frame `a` to frame `b`, in `a`'s camera frame,
 /// and its rotation over that span as a gyro integrates it.
+/// `sim.oracle_motion`: the renderer's moving mask (at the render size) as a motion channel of
+/// `flow`'s size, 1 on an object that moved and 0 elsewhere, the nearest rendered pixel each.
+fn oracle_motion(mask: &[bool], intr: &Intrinsics, flow: &FlowField) -> Vec<f32> {
+    let (w, h) = (flow.width, flow.height);
+    let mut out = Vec::with_capacity(w * h);
+    for r in 0..h {
+        let rr = (r * intr.height / h.max(1)).min(intr.height.saturating_sub(1));
+        for c in 0..w {
+            let cc = (c * intr.width / w.max(1)).min(intr.width.saturating_sub(1));
+            out.push(if mask.get(rr * intr.width + cc).copied().unwrap_or(false) {
+                1.0
+            } else {
+                0.0
+            });
+        }
+    }
+    out
+}
+
 fn ego_between(a: &Frame, b: &Frame) -> EgoMotion {
     let dt = b.t - a.t;
     EgoMotion {
@@ -991,6 +1013,22 @@ mod tests {
         );
         assert!(r.frames > 20, "{r:?}");
         out
+    }
+
+    #[test]
+    fn the_oracle_motion_channel_is_the_renderers_mask_at_the_flows_size() {
+        let intr = Intrinsics::from_hfov(4, 2, 90.0);
+        // Rendered 4x2, moving at (2, 0) and (1, 1).
+        let mask = [false, false, true, false, false, true, false, false];
+        let same = FlowField::uniform(4, 2, 0.0, 0.05, (0.0, 0.0), 1.0);
+        let m = oracle_motion(&mask, &intr, &same);
+        assert_eq!(m, vec![0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
+        let mut with = same.clone();
+        with.moving = m;
+        assert!(with.check().is_ok(), "a valid motion channel");
+        // A flow of half the size takes the nearest rendered pixel: columns 0 and 2 of row 0.
+        let half = FlowField::uniform(2, 1, 0.0, 0.05, (0.0, 0.0), 1.0);
+        assert_eq!(oracle_motion(&mask, &intr, &half), vec![0.0, 1.0]);
     }
 
     #[test]
