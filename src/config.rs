@@ -321,6 +321,14 @@ pub struct DetectorConfig {
     /// channel keeps the flow tests.
     #[serde(default)]
     pub min_moving_prob: f64,
+    /// A blob that continues a last frame's blob's run takes its unexplained image motion from
+    /// the track of its centroid between the two frames (gyro rotation removed, then the part
+    /// along the static epipolar direction), not from the mean of its flow (false, the value
+    /// for configs written before the key: the flow). The network's flow on a small thrown
+    /// ball follows what lies behind it, while the blob the motion head marks moves with the
+    /// ball; the dodge's direction comes from that motion.
+    #[serde(default)]
+    pub velocity_from_track: bool,
     /// Keys that differ with one flow source, `[detector.dis]` and so on (see
     /// [`Config::for_flow`]): each estimator's uncertainty means something else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -381,6 +389,7 @@ flow_source_keys! {
         max_turn_deg: f64,
         min_sigma_alone_px: f64,
         min_moving_prob: f64,
+        velocity_from_track: bool,
     }
 }
 
@@ -1299,6 +1308,7 @@ mod tests {
             "max_turn_deg",
             "min_sigma_alone_px",
             "min_moving_prob",
+            "velocity_from_track",
             "static_rejection_passing_only",
             "refit_",
             "retreat_when_cut",
@@ -1329,6 +1339,7 @@ mod tests {
         assert_eq!((o.detector.min_independent_sigmas, o.detector.max_turn_deg), (0.0, 0.0));
         assert_eq!(o.detector.min_sigma_alone_px, 0.0);
         assert_eq!(o.detector.min_moving_prob, 0.0);
+        assert!(!o.detector.velocity_from_track);
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);

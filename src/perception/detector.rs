@@ -526,9 +526,10 @@ pub fn candidate(flow: &FlowField, k: &Intrinsics, ego: &EgoMotion, cfg: &Detect
 #[derive(Clone, Debug)]
 pub struct DynamicDetector {
     cfg: DetectorConfig,
-    /// The last frame's tracked blobs: centre, unexplained image velocity and how many frames
-    /// running it has been seen.
-    last: Vec<(Vector2<f64>, Vector2<f64>, u32)>,
+    /// The last frame's tracked blobs.
+    last: Vec<Tracked>,
+    /// The time of the flow they came from.
+    last_t: Option<f64>,
     /// Bounding box of the newest frame's largest blob, confirmed or not.
     last_bbox: Option<[usize; 4]>,
 }
@@ -538,6 +539,7 @@ impl DynamicDetector {
         Self {
             cfg,
             last: Vec::new(),
+            last_t: None,
             last_bbox: None,
         }
     }
@@ -554,6 +556,7 @@ impl DynamicDetector {
 
     pub fn reset(&mut self) {
         self.last.clear();
+        self.last_t = None;
         self.last_bbox = None;
     }
 
@@ -574,33 +577,83 @@ impl DynamicDetector {
         if let Some(c) = all.first() {
             tracing::debug!(t = flow.t, area = c.area_fraction, centre = ?c.centre, blobs = all.len(), "candidate");
         }
-        self.update_all(all, flow.t)
+        self.update_tracked(all, flow.t, Some((k, ego)))
     }
 
     /// Same, from one frame's candidates, largest first: each continues the longest run of the
     /// last frame's within `max_jump_norm` (and `max_turn_deg`); the threat is the largest whose
-    /// run is long enough.
+    /// run is long enough. (No camera motion is given here: `velocity_from_track` needs
+    /// [`DynamicDetector::update_seen`].)
     pub fn update_all(&mut self, cands: Vec<Candidate>, t: f64) -> Option<Threat> {
-        let runs: Vec<u32> = cands
+        self.update_tracked(cands, t, None)
+    }
+
+    fn update_tracked(&mut self, cands: Vec<Candidate>, t: f64, camera: Option<(&Intrinsics, &EgoMotion)>) -> Option<Threat> {
+        // Each candidate's run and the last frame's blob it continues (the longest run).
+        let runs: Vec<(u32, Option<usize>)> = cands
             .iter()
             .map(|c| {
-                let before = self.last.iter().filter(|(p, v, _)| {
-                    (p - c.centre).norm() <= self.cfg.max_jump_norm && turns_within(v, &c.image_velocity, self.cfg.max_turn_deg)
+                let before = self.last.iter().enumerate().filter(|(_, p)| {
+                    (p.centre - c.centre).norm() <= self.cfg.max_jump_norm
+                        && turns_within(&p.velocity, &c.image_velocity, self.cfg.max_turn_deg)
                 });
-                1 + before.map(|(_, _, n)| *n).max().unwrap_or(0)
+                match before.max_by_key(|(_, p)| p.run) {
+                    Some((i, p)) => (1 + p.run, Some(i)),
+                    None => (1, None),
+                }
             })
             .collect();
-        self.last = cands.iter().zip(&runs).map(|(c, n)| (c.centre, c.image_velocity, *n)).collect();
+        let dt = self.last_t.map(|t0| t - t0).filter(|dt| *dt > 1e-6);
+        let velocity = |c: &Candidate, from: Option<usize>| match (self.cfg.velocity_from_track, from, dt, camera) {
+            (true, Some(i), Some(dt), Some((k, ego))) => track_velocity(k, ego, self.last[i].centre_px, c.centre_px, dt),
+            _ => c.image_velocity,
+        };
+        let threat = cands
+            .iter()
+            .zip(&runs)
+            .find(|(_, (n, _))| *n >= self.cfg.consecutive_frames)
+            .map(|(c, (_, from))| Threat {
+                t,
+                centre: c.centre,
+                image_velocity: velocity(c, *from),
+                area_fraction: c.area_fraction,
+                bbox_px: c.bbox_px,
+            });
+        self.last = cands
+            .iter()
+            .zip(&runs)
+            .map(|(c, (n, _))| Tracked {
+                centre: c.centre,
+                centre_px: c.centre_px,
+                velocity: c.image_velocity,
+                run: *n,
+            })
+            .collect();
+        self.last_t = Some(t);
         self.last_bbox = cands.first().map(|c| c.bbox_px);
-        let (c, _) = cands.iter().zip(&runs).find(|(_, n)| **n >= self.cfg.consecutive_frames)?;
-        Some(Threat {
-            t,
-            centre: c.centre,
-            image_velocity: c.image_velocity,
-            area_fraction: c.area_fraction,
-            bbox_px: c.bbox_px,
-        })
+        threat
     }
+}
+
+/// One blob of the last frame, as [`DynamicDetector`] chains it.
+#[derive(Clone, Debug)]
+struct Tracked {
+    centre: Vector2<f64>,
+    centre_px: [f64; 2],
+    /// Its unexplained image motion from the flow.
+    velocity: Vector2<f64>,
+    /// How many frames running it has been seen.
+    run: u32,
+}
+
+/// The unexplained image motion (normalised units per second) of a centroid that moved from
+/// `from_px` to `to_px` over `dt_s`: the camera's rotation over that interval removed, then
+/// the part along the static epipolar direction ([`independent_of`]), as the flow's is.
+fn track_velocity(k: &Intrinsics, ego: &EgoMotion, from_px: [f64; 2], to_px: [f64; 2], dt_s: f64) -> Vector2<f64> {
+    let [c, r] = from_px;
+    let d = ego.derotator(k, dt_s).apply(c, r, to_px[0] - c, to_px[1] - r);
+    let [u, v] = independent_of(k, &ego.velocity_cam_m_s, c, r, d);
+    Vector2::new(u / k.fx / dt_s, v / k.fy / dt_s)
 }
 
 /// Whether the direction of `b` lies within `max_deg` of `a`'s (always with `max_deg` 0; never
@@ -673,6 +726,43 @@ mod tests {
                 f.v[i] += dv;
                 f.sigma_u[i] = 3.0;
             }
+        }
+    }
+
+    #[test]
+    fn with_velocity_from_track_a_threat_moves_as_its_blob_does_not_as_its_flow() {
+        let cfg = Config::default_config();
+        assert!(!cfg.detector.velocity_from_track, "off by default");
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let dt = 1.0 / 15.0;
+        // The blob's flow says down (v = +12 px), as the network's on a ball follows the wall
+        // behind it; the blob itself climbs 6 px a frame.
+        let frame = |i: usize| {
+            let mut f = flow_with_blob(i as f64 * dt, None);
+            let cy = 60 - 6 * i;
+            paint(&mut f, cy - 5..cy + 5, 95..105, (None, Some(12.0)));
+            f
+        };
+        let threat = |track: bool| {
+            let mut d = cfg.detector.clone();
+            d.velocity_from_track = track;
+            let mut det = DynamicDetector::new(d);
+            assert!(det.update(&frame(0), &k, &EGO).is_none());
+            det.update(&frame(1), &k, &EGO).expect("second frame running fires")
+        };
+        let from_flow = threat(false).image_velocity;
+        assert!(from_flow.y > 0.0, "the flow's: {from_flow:?}");
+        let tracked = threat(true).image_velocity;
+        let expect = -6.0 / k.fy / dt;
+        assert!((tracked.y - expect).abs() < 0.02 * expect.abs(), "{tracked:?} against {expect}");
+        assert!(tracked.x.abs() < 0.02 * expect.abs(), "{tracked:?}");
+        // Candidates given without the camera's motion keep the flow's.
+        let mut d = cfg.detector.clone();
+        d.velocity_from_track = true;
+        let mut det = DynamicDetector::new(d.clone());
+        for i in 0..2 {
+            let got = det.update_all(blobs(&frame(i), &k, &EGO, &d), i as f64 * dt);
+            assert_eq!(got.map(|t| t.image_velocity.y > 0.0), (i == 1).then_some(true));
         }
     }
 
