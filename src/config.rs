@@ -321,6 +321,13 @@ pub struct DetectorConfig {
     /// channel keeps the flow tests.
     #[serde(default)]
     pub min_moving_prob: f64,
+    /// With `min_moving_prob`, a blob is the 8-connected pixels at least this likely that hold
+    /// a pixel at `min_moving_prob` (0, the value for configs written before the key: the
+    /// pixels at `min_moving_prob` alone). Hysteresis: the sure pixels say that an object
+    /// moves, the less sure ones around them how large it is, so a small ball's blob reaches
+    /// `min_area_fraction` and its centroid stays on it.
+    #[serde(default)]
+    pub moving_grow_prob: f64,
     /// A blob that continues a last frame's blob's run takes its unexplained image motion from
     /// the track of its centroid between the two frames (gyro rotation removed, then the part
     /// along the static epipolar direction), not from the mean of its flow (false, the value
@@ -389,6 +396,7 @@ flow_source_keys! {
         max_turn_deg: f64,
         min_sigma_alone_px: f64,
         min_moving_prob: f64,
+        moving_grow_prob: f64,
         velocity_from_track: bool,
     }
 }
@@ -943,6 +951,7 @@ impl Config {
                 range(concat!($p, ".max_turn_deg"), d.max_turn_deg, 0.0, 180.0)?;
                 range(concat!($p, ".min_sigma_alone_px"), d.min_sigma_alone_px, 0.0, 1000.0)?;
                 range(concat!($p, ".min_moving_prob"), d.min_moving_prob, 0.0, 1.0)?;
+                range(concat!($p, ".moving_grow_prob"), d.moving_grow_prob, 0.0, 1.0)?;
             }};
         }
         detector_keys!(d, "detector");
@@ -1308,6 +1317,7 @@ mod tests {
             "max_turn_deg",
             "min_sigma_alone_px",
             "min_moving_prob",
+            "moving_grow_prob",
             "velocity_from_track",
             "static_rejection_passing_only",
             "refit_",
@@ -1338,7 +1348,7 @@ mod tests {
         assert_eq!((o.detector.min_static_depth_m, o.detector.min_static_rejection), (0.0, 0.0));
         assert_eq!((o.detector.min_independent_sigmas, o.detector.max_turn_deg), (0.0, 0.0));
         assert_eq!(o.detector.min_sigma_alone_px, 0.0);
-        assert_eq!(o.detector.min_moving_prob, 0.0);
+        assert_eq!((o.detector.min_moving_prob, o.detector.moving_grow_prob), (0.0, 0.0));
         assert!(!o.detector.velocity_from_track);
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));

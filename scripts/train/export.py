@@ -30,7 +30,7 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from model import SIZE_MULTIPLE, ExportWrapper, build, count_params  # noqa: E402
+from model import SIZE_MULTIPLE, ExportWrapper, build, checkpoint_motion, count_params  # noqa: E402
 
 OPSET = 17
 IR_VERSION = 8
@@ -68,6 +68,7 @@ def metadata(variant, params, steps, train_size, val_epe, motion=False):
         # The flow of a head-only run is that of the model it started from; its val EPE is not
         # the checkpoint's to give (train.py keeps the head's loss in best_val_epe then).
         meta["minnav.val_epe"] = ""
+        meta["minnav.motion_head"] = "small" if motion is True else motion
         meta["minnav.motion_val_loss"] = "" if val_epe is None else f"{val_epe:.4f}"
     return meta
 
@@ -138,7 +139,7 @@ def main(argv=None):
             sys.exit(f"error: {args.checkpoint} not found: train first (train.py writes RUN_DIR/checkpoints/best.pt)")
         ck = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
         variant = ck["variant"]
-        motion = bool(ck.get("args", {}).get("motion"))
+        motion = checkpoint_motion(ck.get("args", {}))
         net = build(variant, motion)
         net.load_state_dict(ck["model"])
         steps = ck["step"]

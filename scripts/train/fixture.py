@@ -26,7 +26,7 @@ from PIL import Image
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from data import DataError, read_frame, write_flo  # noqa: E402
-from model import ExportWrapper, build  # noqa: E402
+from model import ExportWrapper, build, checkpoint_motion  # noqa: E402
 
 MULTIPLE = 32
 
@@ -35,7 +35,7 @@ def load(checkpoint):
     if not os.path.exists(checkpoint):
         sys.exit(f"error: {checkpoint} not found: train first (train.py writes RUN_DIR/checkpoints/best.pt)")
     ck = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    net = build(ck["variant"], bool(ck.get("args", {}).get("motion")))
+    net = build(ck["variant"], checkpoint_motion(ck.get("args", {})))
     net.load_state_dict(ck["model"])
     return ExportWrapper(net).eval(), ck
 

@@ -22,7 +22,8 @@ EdgeFlowNet; the code is our own. LeakyReLU(0.1), no normalisation layers.
 
 Optionally (`build(variant, motion=True)`) a motion head (MotionHead) reads the decoder's features
 at 1/8 and 1/4 and the 1/4 estimate and predicts, per pixel, the logit that it lies on an object
-that moves on its own. The exported model then has a fifth output channel (export.py). It is
+that moves on its own (`motion="wide"`: WideMotionHead, with the features from 1/16 to 1/2 and a
+global context). The exported model then has a fifth output channel (export.py). It is
 trained on the generator's moving.png masks with the flow network frozen (train.py --motion), so
 the flow and its sigma are those of the model it starts from: the paper's sigma, trained by Eq. 1
 to the flow's error, is as high on the scene's hard static pixels as on a thrown object
@@ -74,6 +75,17 @@ def upsample_estimate(p):
     return torch.cat([u[:, :2] * 2.0, u[:, 2:]], dim=1)
 
 
+def init_motion_head(head):
+    """Kaiming for the hidden convolutions; the output `head.out` near 0 with a bias for a prior of
+    about 1 % (few pixels move on their own)."""
+    for m in head.modules():
+        if isinstance(m, nn.Conv2d):
+            nn.init.kaiming_normal_(m.weight, a=0.1, nonlinearity="leaky_relu")
+            nn.init.zeros_(m.bias)
+    nn.init.normal_(head.out.weight, std=1e-3)
+    nn.init.constant_(head.out.bias, -4.6)
+
+
 class MotionHead(nn.Module):
     """Logit of "on an object that moves on its own" at 1/4 resolution, from the decoder's
     features at 1/8 (c3 channels) and 1/4 (c2) and the 1/4 estimate (4 channels)."""
@@ -84,18 +96,66 @@ class MotionHead(nn.Module):
         self.fuse = conv(width + c2 + 4, width)
         self.wide = nn.Sequential(nn.Conv2d(width, width, 3, padding=2, dilation=2), nn.LeakyReLU(0.1, inplace=True))
         self.out = nn.Conv2d(width, 1, 3, padding=1)
-        for m in self.modules():
-            if isinstance(m, nn.Conv2d):
-                nn.init.kaiming_normal_(m.weight, a=0.1, nonlinearity="leaky_relu")
-                nn.init.zeros_(m.bias)
-        nn.init.normal_(self.out.weight, std=1e-3)
-        # Few pixels move on their own: start at a prior of about 1 %.
-        nn.init.constant_(self.out.bias, -4.6)
+        init_motion_head(self)
 
     def forward(self, f8, f4, p4):
         g = up2(self.coarse(f8))
         g = self.fuse(torch.cat([g, f4, p4], dim=1))
         return self.out(self.wide(g))
+
+
+class WideMotionHead(nn.Module):
+    """The motion head with context (`--motion-head wide`): a small decoder over the frozen
+    network's features at 1/16, 1/8, 1/4 and 1/2, with two dilated convolutions and a global
+    context (the 1/4 map's mean, broadcast) at 1/4 and the 1/4 and 1/2 estimates. Logit at 1/2.
+    Why: whether a pixel moves on its own is whether its flow disagrees with the camera's motion,
+    which the whole view shows; the small head sees about 40 px around a pixel and a thrown ball
+    at 1/4 is a few cells."""
+
+    def __init__(self, c4, c3, c2, c1, width=48, fine=16):
+        super().__init__()
+        self.c16 = conv(c4, width)
+        self.c8 = conv(width + c3, width)
+        self.c4 = conv(width + c2 + 4, width)
+        self.wide = nn.Sequential(
+            nn.Conv2d(width, width, 3, padding=2, dilation=2),
+            nn.LeakyReLU(0.1, inplace=True),
+            nn.Conv2d(width, width, 3, padding=4, dilation=4),
+            nn.LeakyReLU(0.1, inplace=True),
+        )
+        self.context = nn.Conv2d(width, width, 1)
+        self.c2 = conv(width + c1 + 4, fine)
+        self.out = nn.Conv2d(fine, 1, 3, padding=1)
+        init_motion_head(self)
+
+    def forward(self, f16, f8, f4, p4, f2, p2):
+        g = self.c8(torch.cat([up2(self.c16(f16)), f8], dim=1))
+        g = self.wide(self.c4(torch.cat([up2(g), f4, p4], dim=1)))
+        g = g + F.leaky_relu(self.context(g.mean(dim=(2, 3), keepdim=True)), 0.1)
+        g = self.c2(torch.cat([up2(g), f2, p2], dim=1))
+        return self.out(g)
+
+
+MOTION_HEADS = ("small", "wide")
+
+
+def motion_head_kind(motion):
+    """None (no head), "small" (MotionHead) or "wide" (WideMotionHead) from a `build` argument:
+    False/None, True (the small head, as checkpoints before --motion-head record it) or a name."""
+    if motion is None or motion is False:
+        return None
+    if motion is True:
+        return "small"
+    if motion not in MOTION_HEADS:
+        raise ValueError(f"unknown motion head {motion!r}: use one of {', '.join(MOTION_HEADS)}")
+    return motion
+
+
+def checkpoint_motion(ck_args):
+    """The `build` motion argument of a checkpoint from its recorded train.py arguments."""
+    if not ck_args.get("motion"):
+        return False
+    return ck_args.get("motion_head") or "small"
 
 
 class MinNavFlowNet(nn.Module):
@@ -135,7 +195,11 @@ class MinNavFlowNet(nn.Module):
             nn.init.zeros_(h.bias)
         # Built after the flow network's own initialisation, so that a network with the head
         # starts with the same flow weights as one without for the same seed.
-        self.motion = MotionHead(c3, c2) if motion else None
+        self.motion_kind = motion_head_kind(motion)
+        if self.motion_kind == "wide":
+            self.motion = WideMotionHead(c4, c3, c2, c1)
+        else:
+            self.motion = MotionHead(c3, c2) if self.motion_kind else None
 
     def forward(self, x, features=False):
         """x: N x 6 x H x W in 0..1. Returns the five level estimates, coarsest first, each
@@ -172,8 +236,11 @@ class MinNavFlowNet(nn.Module):
             raise ValueError("this network has no motion head: build it with motion=True")
         with torch.set_grad_enabled(torch.is_grad_enabled() and not freeze_flow):
             out, feats = self.forward(x, features=True)
-        logit = self.motion(feats[1], feats[2], out[2])
-        return out, F.interpolate(logit, scale_factor=4.0, mode="bilinear", align_corners=False)
+        if self.motion_kind == "wide":
+            logit, scale = self.motion(feats[0], feats[1], feats[2], out[2], feats[3], out[3]), 2.0
+        else:
+            logit, scale = self.motion(feats[1], feats[2], out[2]), 4.0
+        return out, F.interpolate(logit, scale_factor=scale, mode="bilinear", align_corners=False)
 
 
 def build(variant, motion=False):

@@ -8,7 +8,9 @@
 # THREADS (2) sets torch's and gen-data's threads, POS_WEIGHT (10) a moving pixel's weight in the
 # cross-entropy, STEPS (60000: 16500 past the shipped model's 43500) where it stops, RUN
 # (half-motion-head) the run's folder under models/train and INIT (models/minnav_flow.onnx) the flow
-# model it starts from. Export: scripts/train/export.py --checkpoint RUN/checkpoints/best.pt.
+# model it starts from, HEAD (small) the head: small (model.MotionHead) or wide
+# (model.WideMotionHead; a head of the other kind in INIT is not loaded), CROP (256x192) the training
+# crops (validation is on whole frames). Export: scripts/train/export.py --checkpoint RUN/checkpoints/best.pt.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 B=target/release/minnav
@@ -18,8 +20,9 @@ gen_data cruise256 approach256m creep256 pass256
 run=models/train/${RUN:-half-motion-head}
 start=(--init-onnx "${INIT:-models/minnav_flow.onnx}")
 [ "${1:-}" = "--resume" ] && start=(--resume)
+crop=${CROP:-256x192}
 mkdir -p "$run"
 exec .venv-train/bin/python scripts/train/train.py --variant half --batch 8 --val-every 500 --val-count 200 --log-every 50 \
     --run-dir "$run" --data data/cruise256 data/approach256m data/creep256 data/pass256 \
-    --width 256 --height 192 --lr 1e-3 --threads "$T" --steps "${STEPS:-60000}" --motion \
-    --motion-pos-weight "${POS_WEIGHT:-10}" "${start[@]}"
+    --width "${crop%x*}" --height "${crop#*x}" --lr 1e-3 --threads "$T" --steps "${STEPS:-60000}" --motion \
+    --motion-pos-weight "${POS_WEIGHT:-10}" --motion-head "${HEAD:-small}" "${start[@]}"

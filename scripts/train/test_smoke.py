@@ -418,6 +418,25 @@ class TrainAndExport(unittest.TestCase):
         x = np.concatenate([np.repeat(f[None], 3, axis=0) for f in (f1, f2)]).astype(np.float32)[None] / 255.0
         y = onnxruntime.InferenceSession(out, providers=["CPUExecutionProvider"]).run(None, {"frames": x})[0][0]
         self.assertLess(np.abs(1.0 / (1.0 + np.exp(-y[4])) - mv[:, :, 0]).max(), 1e-4)
+        # the wide head, from the small head's file: its head starts fresh, the flow stays the
+        # plain model's, the export says which head it has, and a resume with the other head stops
+        wide_run = os.path.join(self.tmp, "wide")
+        self.run_train(wide_run, 8, extra=["--motion", "--motion-head", "wide", "--init-onnx", out, "--lr", "1e-2"])
+        ck = torch.load(os.path.join(wide_run, "checkpoints", "last.pt"), weights_only=False)
+        for k, v in ref.state_dict().items():
+            self.assertTrue(torch.equal(v, ck["model"][k]), k)
+        self.assertIn("motion.context.weight", ck["model"])
+        wide = os.path.join(self.tmp, "wide.onnx")
+        export.main(["--checkpoint", os.path.join(wide_run, "checkpoints", "last.pt"), "--out", wide])
+        meta = {p.key: p.value for p in onnx.load(wide).metadata_props}
+        self.assertEqual(meta["minnav.motion_head"], "wide")
+        x = np.random.default_rng(3).random((1, 6, 48, 64)).astype(np.float32)  # y5's and y4's input
+        yw = onnxruntime.InferenceSession(wide, providers=["CPUExecutionProvider"]).run(None, {"frames": x})[0]
+        self.assertEqual(yw.shape, (1, 5, 48, 64))
+        np.testing.assert_allclose(yw[:, :4], y4, atol=1e-5)
+        self.assertGreater(np.abs(yw[:, 4] - y5[:, 4]).max(), 1e-3)
+        with self.assertRaises(SystemExit):
+            self.run_train(wide_run, 10, resume=True, extra=["--motion"])
         with self.assertRaises(SystemExit):
             train.parse_args(["--data", self.data, "--run-dir", motion_run, "--motion", "--moving-weight", "2"])
         with self.assertRaises(ValueError):

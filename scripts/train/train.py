@@ -25,7 +25,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from data import BatchSampler, DataError, crop_to_multiple, load_split  # noqa: E402
 from loss import epe_sums, motion_counts, motion_loss, moving_sigma_loss, multiscale_loss  # noqa: E402
-from model import SIZE_MULTIPLE, VARIANTS, build, count_params  # noqa: E402
+from model import MOTION_HEADS, SIZE_MULTIPLE, VARIANTS, build, checkpoint_motion, count_params  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -89,6 +89,13 @@ def parse_args(argv=None):
         default=10.0,
         help="with --motion: weight of a moving pixel against a static one in the cross-entropy",
     )
+    a.add_argument(
+        "--motion-head",
+        choices=MOTION_HEADS,
+        default="small",
+        help="with --motion: small (model.MotionHead, 1/8 and 1/4 features) or wide "
+        "(model.WideMotionHead: 1/16 to 1/2 features, dilated convolutions, a global context)",
+    )
     args = a.parse_args(argv)
     if not args.motion_pos_weight > 0:
         a.error(f"--motion-pos-weight {args.motion_pos_weight} must be positive")
@@ -141,6 +148,13 @@ def init_from_onnx(net, path, variant):
         if i.name.startswith("net.")
     }
     own = net.state_dict()
+    # A motion head of another kind than the network's (model.MOTION_HEADS) is not loaded: the
+    # network's head keeps its initialisation, as it does when the file has none.
+    if any(k.startswith("motion.") for k in weights):
+        kind = meta.get("minnav.motion_head", "small")
+        if kind != getattr(net, "motion_kind", None):
+            print(f"{path}: its {kind} motion head is not loaded into a network with {net.motion_kind or 'no'} motion head", flush=True)
+            weights = {k: v for k, v in weights.items() if not k.startswith("motion.")}
     # A motion head the file lacks keeps its initialisation (train.py --motion starts it there).
     missing = sorted(k for k in set(own) - set(weights) if not k.startswith("motion."))
     if missing:
@@ -213,7 +227,7 @@ def main(argv=None):
     # channels-last: oneDNN's convolutions run about 25 % faster so on CPU (measured with
     # throughput.py's setup), same results up to float rounding order.
     cl = torch.channels_last
-    net = build(args.variant, args.motion).to(device, memory_format=cl)
+    net = build(args.variant, args.motion and args.motion_head).to(device, memory_format=cl)
     # With --motion only the head learns; the flow network's weights stay those it started from.
     opt = torch.optim.Adam(net.motion.parameters() if args.motion else net.parameters(), lr=args.lr)
     step, best_epe = 0, float("inf")
@@ -226,6 +240,9 @@ def main(argv=None):
         if bool(ck["args"].get("motion")) != args.motion:
             fix = "drop --motion" if args.motion else "pass --motion"
             sys.exit(f"error: {last_path} was trained {'without' if args.motion else 'with'} --motion: {fix}")
+        if args.motion and checkpoint_motion(ck["args"]) != args.motion_head:
+            kind = checkpoint_motion(ck["args"])
+            sys.exit(f"error: {last_path} holds the {kind} motion head, not {args.motion_head}: pass --motion-head {kind}")
         net.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         for g in opt.param_groups:

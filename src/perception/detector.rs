@@ -413,7 +413,12 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
     // was confirmed 0.35 and 0.4 s sooner with the rim).
     let near_loom = loom.contains(&true).then(|| dilate(&loom, w, h, 2));
     // With a motion head's probabilities and `min_moving_prob`, those replace the flow tests.
+    // With `moving_grow_prob` the blob takes in the less likely pixels around the sure ones.
     let head = (cfg.min_moving_prob > 0.0 && flow.moving.len() == w * h).then_some(cfg.min_moving_prob as f32);
+    let grow = match head {
+        Some(p) if cfg.moving_grow_prob > 0.0 => p.min(cfg.moving_grow_prob as f32),
+        _ => head.unwrap_or(0.0),
+    };
     let hot: Vec<bool> = (0..w * h)
         .map(|i| {
             let (c, r) = (i % w, i / w);
@@ -423,8 +428,8 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
                 let b = border as f32;
                 x >= b && y >= b && x < (w - border) as f32 && y < (h - border) as f32
             };
-            if let Some(min_p) = head {
-                return inside && stays && flow.moving[i] >= min_p;
+            if head.is_some() {
+                return inside && stays && flow.moving[i] >= grow;
             }
             let [a, b] = indep[i];
             let sigma = flow.sigma(i);
@@ -458,6 +463,9 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
             bb = [bb[0].min(c), bb[1].min(r), bb[2].max(c + 1), bb[3].max(r + 1)];
         }
         if n < min_px || sm < cfg.min_independent_sigmas * ss {
+            return;
+        }
+        if head.is_some_and(|p| p > grow && !region.iter().any(|&i| flow.moving[i] >= p)) {
             return;
         }
         let rejection = images
@@ -911,6 +919,44 @@ mod tests {
         // A flow without the channel keeps the flow tests.
         f.moving.clear();
         assert_eq!(blobs(&f, &k, &EGO, &d)[0].bbox_px, [95, 55, 105, 65]);
+    }
+
+    #[test]
+    fn with_moving_grow_prob_a_sure_core_takes_in_its_less_sure_rim_and_a_rim_alone_is_nothing() {
+        // A 4 x 4 core at 0.995 inside a 12 x 10 region at 0.6, and elsewhere a 12 x 10 region
+        // at 0.6 with no sure pixel.
+        let cfg = Config::default_config();
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut f = flow_with_blob(0.0, None);
+        f.moving = vec![0.02; f.width * f.height];
+        for (rows, cols) in [(30..40, 40..52), (70..80, 100..112)] {
+            for r in rows {
+                for c in cols.clone() {
+                    f.moving[r * f.width + c] = 0.6;
+                }
+            }
+        }
+        for r in 33..37 {
+            for c in 44..48 {
+                f.moving[r * f.width + c] = 0.995;
+            }
+        }
+        let mut d = cfg.detector.clone();
+        d.min_moving_prob = 0.99;
+        d.min_area_fraction = 10.0 / (160.0 * 120.0);
+        assert_eq!(cfg.detector.moving_grow_prob, 0.0, "off by default");
+        let got = blobs(&f, &k, &EGO, &d);
+        assert_eq!(got.len(), 1, "{got:?}");
+        assert_eq!(got[0].bbox_px, [44, 33, 48, 37], "off: the sure core alone");
+        d.moving_grow_prob = 0.5;
+        let got = blobs(&f, &k, &EGO, &d);
+        assert_eq!(got.len(), 1, "the rim without a sure pixel is no blob: {got:?}");
+        assert_eq!(got[0].bbox_px, [40, 30, 52, 40], "the core with its rim");
+        // A core too small for min_area_fraction on its own counts with its rim.
+        d.min_area_fraction = 50.0 / (160.0 * 120.0);
+        assert_eq!(blobs(&f, &k, &EGO, &d).len(), 1);
+        d.moving_grow_prob = 0.0;
+        assert!(blobs(&f, &k, &EGO, &d).is_empty(), "16 sure pixels are under 50");
     }
 
     #[test]
