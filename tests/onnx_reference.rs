@@ -81,32 +81,41 @@ fn rust_output_equals_pytorch_on_the_committed_fixture() {
     }
 }
 
-/// The candidate with a motion head (`models/minnav_flow_motion.onnx`, models/MODEL_CARD.md "A
-/// motion head"): trained with the shipped network frozen, its flow and sigma are the shipped
-/// model's, and its fifth channel reaches the flow field as probabilities.
+/// The candidates with a motion head (`models/minnav_flow_motion.onnx`, models/MODEL_CARD.md "A
+/// motion head", and `models/minnav_flow_motion_wide.onnx`, "A wider motion head"): trained
+/// with the shipped network frozen, their flow and sigma are the shipped model's, and their
+/// fifth channel reaches the flow field as probabilities.
 #[test]
-fn the_motion_head_model_keeps_the_shipped_flow_and_adds_a_probability_of_motion() {
+fn the_motion_head_models_keep_the_shipped_flow_and_add_a_probability_of_motion() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let (shipped, motion) = (root.join("models/minnav_flow.onnx"), root.join("models/minnav_flow_motion.onnx"));
-    if !(shipped.exists() && motion.exists()) {
-        eprintln!("SKIPPED: models/minnav_flow.onnx or models/minnav_flow_motion.onnx is not there");
-        return;
-    }
-    let fx = root.join("tests/fixtures/onnx_reference");
-    let plain = on_fixture(&fx, &shipped);
-    let f = on_fixture(&fx, &motion);
-    let cfg = Config::default_config();
-    assert_eq!(OnnxFlow::load(&cfg.flow, &motion).unwrap().info().layout.moving_logit, Some(4));
-    assert!(plain.moving.is_empty(), "the shipped model has no motion head");
-    assert_eq!(f.moving.len(), f.width * f.height);
-    assert!(f.moving.iter().all(|p| (0.0..=1.0).contains(p)));
-    let max_diff = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
-    for (x, y, what) in [
-        (&f.u, &plain.u, "u"),
-        (&f.v, &plain.v, "v"),
-        (&f.sigma_u, &plain.sigma_u, "sigma_u"),
-    ] {
-        let d = max_diff(x, y);
-        assert!(d <= 1e-4, "{what} differs from the shipped model's by {d}");
+    let shipped = root.join("models/minnav_flow.onnx");
+    for name in ["minnav_flow_motion.onnx", "minnav_flow_motion_wide.onnx"] {
+        let motion = root.join("models").join(name);
+        if !(shipped.exists() && motion.exists()) {
+            eprintln!("SKIPPED: models/minnav_flow.onnx or models/{name} is not there");
+            continue;
+        }
+        let fx = root.join("tests/fixtures/onnx_reference");
+        let plain = on_fixture(&fx, &shipped);
+        let f = on_fixture(&fx, &motion);
+        let cfg = Config::default_config();
+        assert_eq!(
+            OnnxFlow::load(&cfg.flow, &motion).unwrap().info().layout.moving_logit,
+            Some(4),
+            "{name}"
+        );
+        assert!(plain.moving.is_empty(), "the shipped model has no motion head");
+        assert_eq!(f.moving.len(), f.width * f.height, "{name}");
+        assert!(f.moving.iter().all(|p| (0.0..=1.0).contains(p)), "{name}");
+        assert!(f.moving.iter().any(|&p| p != f.moving[0]), "{name}: one probability everywhere");
+        let max_diff = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
+        for (x, y, what) in [
+            (&f.u, &plain.u, "u"),
+            (&f.v, &plain.v, "v"),
+            (&f.sigma_u, &plain.sigma_u, "sigma_u"),
+        ] {
+            let d = max_diff(x, y);
+            assert!(d <= 1e-4, "{name}: {what} differs from the shipped model's by {d}");
+        }
     }
 }

@@ -110,13 +110,14 @@ class WideMotionHead(nn.Module):
     context (the 1/4 map's mean, broadcast) at 1/4 and the 1/4 and 1/2 estimates. Logit at 1/2.
     Why: whether a pixel moves on its own is whether its flow disagrees with the camera's motion,
     which the whole view shows; the small head sees about 40 px around a pixel and a thrown ball
-    at 1/4 is a few cells."""
+    at 1/4 is a few cells.
+    `extra`: channels of further maps at 1/4 and 1/2 (WarpMotionHead's photometric residual)."""
 
-    def __init__(self, c4, c3, c2, c1, width=48, fine=16):
+    def __init__(self, c4, c3, c2, c1, width=48, fine=16, extra=0):
         super().__init__()
         self.c16 = conv(c4, width)
         self.c8 = conv(width + c3, width)
-        self.c4 = conv(width + c2 + 4, width)
+        self.c4 = conv(width + c2 + 4 + extra, width)
         self.wide = nn.Sequential(
             nn.Conv2d(width, width, 3, padding=2, dilation=2),
             nn.LeakyReLU(0.1, inplace=True),
@@ -124,23 +125,50 @@ class WideMotionHead(nn.Module):
             nn.LeakyReLU(0.1, inplace=True),
         )
         self.context = nn.Conv2d(width, width, 1)
-        self.c2 = conv(width + c1 + 4, fine)
+        self.c2 = conv(width + c1 + 4 + extra, fine)
         self.out = nn.Conv2d(fine, 1, 3, padding=1)
         init_motion_head(self)
 
-    def forward(self, f16, f8, f4, p4, f2, p2):
+    def forward(self, f16, f8, f4, p4, f2, p2, e4=(), e2=()):
         g = self.c8(torch.cat([up2(self.c16(f16)), f8], dim=1))
-        g = self.wide(self.c4(torch.cat([up2(g), f4, p4], dim=1)))
+        g = self.wide(self.c4(torch.cat([up2(g), f4, p4, *e4], dim=1)))
         g = g + F.leaky_relu(self.context(g.mean(dim=(2, 3), keepdim=True)), 0.1)
-        g = self.c2(torch.cat([up2(g), f2, p2], dim=1))
+        g = self.c2(torch.cat([up2(g), f2, p2, *e2], dim=1))
         return self.out(g)
 
 
-MOTION_HEADS = ("small", "wide")
+def warp_residual(x, flow):
+    """|frame1 - frame2 sampled at x + flow| (N x 1 x H x W) from the first channel of each
+    frame of `x` (N x 6 x H x W in 0..1) and `flow` (N x 2 x H x W, input pixels): where the
+    flow is right, small; on a thrown ball whose flow follows what lies behind it, the ball
+    against the background."""
+    n, _, h, w = x.shape
+    ys = torch.arange(h, dtype=x.dtype, device=x.device).view(1, h, 1).expand(n, h, w)
+    xs = torch.arange(w, dtype=x.dtype, device=x.device).view(1, 1, w).expand(n, h, w)
+    gx = (xs + flow[:, 0] + 0.5) * (2.0 / w) - 1.0
+    gy = (ys + flow[:, 1] + 0.5) * (2.0 / h) - 1.0
+    grid = torch.stack([gx, gy], dim=-1)
+    b = F.grid_sample(x[:, 3:4], grid, mode="bilinear", padding_mode="border", align_corners=False)
+    return (x[:, 0:1] - b).abs()
+
+
+class WarpMotionHead(WideMotionHead):
+    """The wide head (`--motion-head warp`) that also reads the photometric residual of the
+    network's own flow (`warp_residual`), averaged to 1/4 and 1/2. Why: on a thrown ball the
+    frozen network's flow follows the background, which its features then describe; the
+    residual says the flow is wrong there, and the head's context tells a ball from the thin
+    strips that occlusion leaves at depth edges."""
+
+    def __init__(self, c4, c3, c2, c1):
+        super().__init__(c4, c3, c2, c1, extra=1)
+
+
+MOTION_HEADS = ("small", "wide", "warp")
 
 
 def motion_head_kind(motion):
-    """None (no head), "small" (MotionHead) or "wide" (WideMotionHead) from a `build` argument:
+    """None (no head), "small" (MotionHead), "wide" (WideMotionHead) or "warp" (WarpMotionHead)
+    from a `build` argument:
     False/None, True (the small head, as checkpoints before --motion-head record it) or a name."""
     if motion is None or motion is False:
         return None
@@ -198,6 +226,8 @@ class MinNavFlowNet(nn.Module):
         self.motion_kind = motion_head_kind(motion)
         if self.motion_kind == "wide":
             self.motion = WideMotionHead(c4, c3, c2, c1)
+        elif self.motion_kind == "warp":
+            self.motion = WarpMotionHead(c4, c3, c2, c1)
         else:
             self.motion = MotionHead(c3, c2) if self.motion_kind else None
 
@@ -238,6 +268,11 @@ class MinNavFlowNet(nn.Module):
             out, feats = self.forward(x, features=True)
         if self.motion_kind == "wide":
             logit, scale = self.motion(feats[0], feats[1], feats[2], out[2], feats[3], out[3]), 2.0
+        elif self.motion_kind == "warp":
+            with torch.no_grad():
+                r = warp_residual(x, out[4][:, :2])
+            e4, e2 = (F.avg_pool2d(r, 4),), (F.avg_pool2d(r, 2),)
+            logit, scale = self.motion(feats[0], feats[1], feats[2], out[2], feats[3], out[3], e4, e2), 2.0
         else:
             logit, scale = self.motion(feats[1], feats[2], out[2]), 4.0
         return out, F.interpolate(logit, scale_factor=scale, mode="bilinear", align_corners=False)

@@ -10,7 +10,8 @@
 # (half-motion-head) the run's folder under models/train and INIT (models/minnav_flow.onnx) the flow
 # model it starts from, HEAD (small) the head: small (model.MotionHead) or wide
 # (model.WideMotionHead; a head of the other kind in INIT is not loaded), CROP (256x192) the training
-# crops (validation is on whole frames). Export: scripts/train/export.py --checkpoint RUN/checkpoints/best.pt.
+# crops (validation is on whole frames), LR (1e-3) Adam's step size (a resume takes the new one).
+# Export: scripts/train/export.py --checkpoint RUN/checkpoints/best.pt.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 B=target/release/minnav
@@ -24,5 +25,5 @@ crop=${CROP:-256x192}
 mkdir -p "$run"
 exec .venv-train/bin/python scripts/train/train.py --variant half --batch 8 --val-every 500 --val-count 200 --log-every 50 \
     --run-dir "$run" --data data/cruise256 data/approach256m data/creep256 data/pass256 \
-    --width "${crop%x*}" --height "${crop#*x}" --lr 1e-3 --threads "$T" --steps "${STEPS:-60000}" --motion \
+    --width "${crop%x*}" --height "${crop#*x}" --lr "${LR:-1e-3}" --threads "$T" --steps "${STEPS:-60000}" --motion \
     --motion-pos-weight "${POS_WEIGHT:-10}" --motion-head "${HEAD:-small}" "${start[@]}"

@@ -34,6 +34,7 @@ import data  # noqa: E402
 import eval_onnx  # noqa: E402
 import export  # noqa: E402
 import fixture  # noqa: E402
+import motion_by_size  # noqa: E402
 import loss  # noqa: E402
 import model  # noqa: E402
 import train  # noqa: E402
@@ -116,6 +117,26 @@ class Network(unittest.TestCase):
         r = model.upsample_estimate(p)
         self.assertTrue(torch.allclose(r[:, :2], torch.full_like(r[:, :2], 2.0)))
         self.assertTrue(torch.allclose(r[:, 2:], torch.ones_like(r[:, 2:])))
+
+    def test_the_warp_heads_residual_is_small_only_where_the_flow_is_right_and_it_exports(self):
+        # frame2 is frame1 moved 2 px right: with that flow the residual vanishes inside the
+        # frame, with none it does not; the warp head's model runs in ONNX Runtime as in torch.
+        a = torch.rand(1, 1, 32, 48)
+        x = torch.cat([a.repeat(1, 3, 1, 1), torch.roll(a, 2, dims=3).repeat(1, 3, 1, 1)], 1)
+        flow = torch.zeros(1, 2, 32, 48)
+        flow[:, 0] = 2.0
+        self.assertLess(float(model.warp_residual(x, flow)[..., 4:-4].max()), 1e-4)
+        self.assertGreater(float(model.warp_residual(x, torch.zeros_like(flow)).mean()), 0.1)
+        torch.manual_seed(0)
+        net = model.build("half", "warp").eval()
+        with tempfile.TemporaryDirectory() as tmp:
+            out = os.path.join(tmp, "warp.onnx")
+            export.export(net, out, export.metadata("half", model.count_params(net), 0, "untrained", None, "warp"))
+            self.assertLess(max(export.compare(net, out, [(64, 48)]).values()), 1e-4)
+            y = onnxruntime.InferenceSession(out, providers=["CPUExecutionProvider"]).run(
+                None, {"frames": np.random.rand(1, 6, 48, 64).astype(np.float32)}
+            )[0]
+        self.assertEqual(y.shape, (1, 5, 48, 64))
 
     def test_bad_size_is_a_clear_error(self):
         with self.assertRaisesRegex(ValueError, "multiple of 16"):
@@ -409,6 +430,16 @@ class TrainAndExport(unittest.TestCase):
         n_val = len(data.load_split(self.data, "val", log=None))
         self.assertIn(f"motion probability over 1e-09 on 25+ static pixels in {n_val} of {n_val} pairs", report)
         self.assertIn("recall 1.000", report.split("over 1e-09")[1].split("\n")[0])
+        # by the object's size: the 480-pixel square, seen in every pair at a gate of 1e-9
+        import contextlib
+        import io
+
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            motion_by_size.main([out, self.data, "--gate", "1e-9"])
+        self.assertIn(f"object 400-1500 px: {n_val} pairs, seen in {n_val}, mean share of its pixels over the gate 1.00", buf.getvalue())
+        with self.assertRaises(SystemExit):  # a model without the head
+            motion_by_size.main([plain, self.data])
         # its fixture has the head's probability, as ONNX Runtime gives it
         fx = os.path.join(self.tmp, "fixture")
         ck_path = os.path.join(motion_run, "checkpoints", "last.pt")

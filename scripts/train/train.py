@@ -93,8 +93,9 @@ def parse_args(argv=None):
         "--motion-head",
         choices=MOTION_HEADS,
         default="small",
-        help="with --motion: small (model.MotionHead, 1/8 and 1/4 features) or wide "
-        "(model.WideMotionHead: 1/16 to 1/2 features, dilated convolutions, a global context)",
+        help="with --motion: small (model.MotionHead, 1/8 and 1/4 features), wide "
+        "(model.WideMotionHead: 1/16 to 1/2 features, dilated convolutions, a global context) or "
+        "warp (model.WarpMotionHead: the wide head with the photometric residual of the flow)",
     )
     args = a.parse_args(argv)
     if not args.motion_pos_weight > 0:

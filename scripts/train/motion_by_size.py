@@ -1,0 +1,78 @@
+#!/usr/bin/env python3
+"""How often a motion-head model sees a moving object, by the object's size.
+
+    .venv-train/bin/python scripts/train/motion_by_size.py MODEL DATA [--gate 0.98] [--split val] [--limit 150]
+
+For each pair of the split (the first LIMIT) whose moving.png marks 25 or more pixels, it runs the
+model (ONNX Runtime, frames as its metadata says: gray/255 replicated to 3 channels, cropped to
+a multiple of 16) and counts the object's pixels whose probability of independent motion
+(sigmoid of the fifth channel, `moving_logit`) is at least GATE. Per size class of the object
+(pixels at the data's resolution) it prints the pairs, those with 25 or more pixels over the gate
+(as `eval_onnx.py --motion-gates` counts a pair as seen) and the mean share of the object's
+pixels over it. Needs numpy, pillow and onnxruntime.
+"""
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+from PIL import Image
+
+SIZES = ((25, 100), (100, 400), (400, 1500), (1500, None))
+
+
+def main(argv=None):
+    a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    a.add_argument("model")
+    a.add_argument("data")
+    a.add_argument("--gate", type=float, default=0.98, help="probability a pixel must reach")
+    a.add_argument("--split", default="val")
+    a.add_argument("--limit", type=int, default=150, help="first this many pairs of the split")
+    a.add_argument("--threads", type=int, default=1)
+    args = a.parse_args(argv)
+    if not 0.0 < args.gate < 1.0:
+        a.error(f"--gate {args.gate} must be between 0 and 1")
+    import onnxruntime as ort
+
+    man = os.path.join(args.data, "manifest.json")
+    if not os.path.exists(man):
+        sys.exit(f"error: {man} not found: DATA must be a `minnav gen-data` folder")
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = args.threads
+    try:
+        sess = ort.InferenceSession(args.model, so, providers=["CPUExecutionProvider"])
+    except Exception as e:  # ONNX Runtime raises several kinds for unreadable models
+        sys.exit(f"error: cannot load {args.model}: {e}")
+    meta = sess.get_modelmeta().custom_metadata_map
+    if "moving_logit" not in meta.get("minnav.output_layout", ""):
+        sys.exit(f"error: {args.model} has no motion head (no moving_logit in minnav.output_layout)")
+    with open(man) as f:
+        pairs = [p for p in json.load(f)["pairs"] if p["split"] == args.split][: args.limit]
+    rows = []
+    for p in pairs:
+        d = os.path.join(args.data, p["id"])
+        mv = os.path.join(d, "moving.png")
+        if not os.path.exists(mv):
+            continue
+        mask = np.asarray(Image.open(mv)) > 127
+        if mask.sum() < 25:
+            continue
+        f1, f2 = (np.asarray(Image.open(os.path.join(d, n)).convert("L")).astype(np.float32) / 255.0 for n in ("frame1.png", "frame2.png"))
+        h, w = f1.shape[0] // 16 * 16, f1.shape[1] // 16 * 16
+        x = np.stack([f1[:h, :w]] * 3 + [f2[:h, :w]] * 3)[None]
+        y = sess.run(None, {sess.get_inputs()[0].name: x})[0][0]
+        prob = 1.0 / (1.0 + np.exp(-y[4]))
+        m = mask[:h, :w]
+        rows.append((int(m.sum()), int((prob[m] >= args.gate).sum())))
+    print(f"{args.model} on {args.data} ({args.split}, first {args.limit} pairs), gate {args.gate}:")
+    for lo, hi in SIZES:
+        r = [(n, k) for n, k in rows if n >= lo and (hi is None or n < hi)]
+        if r:
+            name = f"{lo}-{hi} px" if hi else f"{lo}+ px"
+            seen = sum(1 for _, k in r if k >= 25)
+            print(f"  object {name}: {len(r)} pairs, seen in {seen}, mean share of its pixels over the gate {np.mean([k / n for n, k in r]):.2f}")
+
+
+if __name__ == "__main__":
+    main()
