@@ -30,7 +30,7 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from model import SIZE_MULTIPLE, ExportWrapper, build, checkpoint_motion, count_params  # noqa: E402
+from model import SIZE_MULTIPLE, ExportWrapper, build, checkpoint_motion, count_params, motion_head_kind  # noqa: E402
 
 OPSET = 17
 IR_VERSION = 8
@@ -68,7 +68,7 @@ def metadata(variant, params, steps, train_size, val_epe, motion=False):
         # The flow of a head-only run is that of the model it started from; its val EPE is not
         # the checkpoint's to give (train.py keeps the head's loss in best_val_epe then).
         meta["minnav.val_epe"] = ""
-        meta["minnav.motion_head"] = "small" if motion is True else motion
+        meta["minnav.motion_head"] = motion_head_kind(motion)
         meta["minnav.motion_val_loss"] = "" if val_epe is None else f"{val_epe:.4f}"
     return meta
 

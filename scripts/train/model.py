@@ -23,7 +23,7 @@ EdgeFlowNet; the code is our own. LeakyReLU(0.1), no normalisation layers.
 Optionally (`build(variant, motion=True)`) a motion head (MotionHead) reads the decoder's features
 at 1/8 and 1/4 and the 1/4 estimate and predicts, per pixel, the logit that it lies on an object
 that moves on its own (`motion="wide"`: WideMotionHead, with the features from 1/16 to 1/2 and a
-global context). The exported model then has a fifth output channel (export.py). It is
+global context; `motion="warp"`: WarpMotionHead, that and the photometric residual of the flow). The exported model then has a fifth output channel (export.py). It is
 trained on the generator's moving.png masks with the flow network frozen (train.py --motion), so
 the flow and its sigma are those of the model it starts from: the paper's sigma, trained by Eq. 1
 to the flow's error, is as high on the scene's hard static pixels as on a thrown object
@@ -88,15 +88,22 @@ def init_motion_head(head):
 
 class MotionHead(nn.Module):
     """Logit of "on an object that moves on its own" at 1/4 resolution, from the decoder's
-    features at 1/8 (c3 channels) and 1/4 (c2) and the 1/4 estimate (4 channels)."""
+    features at 1/8 (c3 channels) and 1/4 (c2) and the 1/4 estimate (4 channels).
+    Every head has `SCALE` (its logit's resolution is 1/SCALE) and `run(x, out, feats)`, which
+    reads what it needs of the network's input, level estimates and decoder features."""
 
-    def __init__(self, c3, c2, width=32):
+    SCALE = 4.0
+
+    def __init__(self, c4, c3, c2, c1, width=32):
         super().__init__()
         self.coarse = conv(c3, width)
         self.fuse = conv(width + c2 + 4, width)
         self.wide = nn.Sequential(nn.Conv2d(width, width, 3, padding=2, dilation=2), nn.LeakyReLU(0.1, inplace=True))
         self.out = nn.Conv2d(width, 1, 3, padding=1)
         init_motion_head(self)
+
+    def run(self, x, out, feats):
+        return self(feats[1], feats[2], out[2])
 
     def forward(self, f8, f4, p4):
         g = up2(self.coarse(f8))
@@ -113,6 +120,8 @@ class WideMotionHead(nn.Module):
     at 1/4 is a few cells.
     `extra`: channels of further maps at 1/4 and 1/2 (WarpMotionHead's photometric residual)."""
 
+    SCALE = 2.0
+
     def __init__(self, c4, c3, c2, c1, width=48, fine=16, extra=0):
         super().__init__()
         self.c16 = conv(c4, width)
@@ -128,6 +137,9 @@ class WideMotionHead(nn.Module):
         self.c2 = conv(width + c1 + 4 + extra, fine)
         self.out = nn.Conv2d(fine, 1, 3, padding=1)
         init_motion_head(self)
+
+    def run(self, x, out, feats):
+        return self(feats[0], feats[1], feats[2], out[2], feats[3], out[3])
 
     def forward(self, f16, f8, f4, p4, f2, p2, e4=(), e2=()):
         g = self.c8(torch.cat([up2(self.c16(f16)), f8], dim=1))
@@ -162,14 +174,21 @@ class WarpMotionHead(WideMotionHead):
     def __init__(self, c4, c3, c2, c1):
         super().__init__(c4, c3, c2, c1, extra=1)
 
+    def run(self, x, out, feats):
+        with torch.no_grad():
+            r = warp_residual(x, out[4][:, :2])
+        e4, e2 = (F.avg_pool2d(r, 4),), (F.avg_pool2d(r, 2),)
+        return self(feats[0], feats[1], feats[2], out[2], feats[3], out[3], e4, e2)
 
-MOTION_HEADS = ("small", "wide", "warp")
+
+# `--motion-head` names and their classes, each built from the channels at 1/16, 1/8, 1/4 and 1/2.
+MOTION_HEAD_CLASSES = {"small": MotionHead, "wide": WideMotionHead, "warp": WarpMotionHead}
+MOTION_HEADS = tuple(MOTION_HEAD_CLASSES)
 
 
 def motion_head_kind(motion):
-    """None (no head), "small" (MotionHead), "wide" (WideMotionHead) or "warp" (WarpMotionHead)
-    from a `build` argument:
-    False/None, True (the small head, as checkpoints before --motion-head record it) or a name."""
+    """A key of MOTION_HEAD_CLASSES, or None for no head, from a `build` argument: False or None,
+    True (the small head, as checkpoints before --motion-head record it) or a name."""
     if motion is None or motion is False:
         return None
     if motion is True:
@@ -224,12 +243,7 @@ class MinNavFlowNet(nn.Module):
         # Built after the flow network's own initialisation, so that a network with the head
         # starts with the same flow weights as one without for the same seed.
         self.motion_kind = motion_head_kind(motion)
-        if self.motion_kind == "wide":
-            self.motion = WideMotionHead(c4, c3, c2, c1)
-        elif self.motion_kind == "warp":
-            self.motion = WarpMotionHead(c4, c3, c2, c1)
-        else:
-            self.motion = MotionHead(c3, c2) if self.motion_kind else None
+        self.motion = MOTION_HEAD_CLASSES[self.motion_kind](c4, c3, c2, c1) if self.motion_kind else None
 
     def forward(self, x, features=False):
         """x: N x 6 x H x W in 0..1. Returns the five level estimates, coarsest first, each
@@ -266,16 +280,8 @@ class MinNavFlowNet(nn.Module):
             raise ValueError("this network has no motion head: build it with motion=True")
         with torch.set_grad_enabled(torch.is_grad_enabled() and not freeze_flow):
             out, feats = self.forward(x, features=True)
-        if self.motion_kind == "wide":
-            logit, scale = self.motion(feats[0], feats[1], feats[2], out[2], feats[3], out[3]), 2.0
-        elif self.motion_kind == "warp":
-            with torch.no_grad():
-                r = warp_residual(x, out[4][:, :2])
-            e4, e2 = (F.avg_pool2d(r, 4),), (F.avg_pool2d(r, 2),)
-            logit, scale = self.motion(feats[0], feats[1], feats[2], out[2], feats[3], out[3], e4, e2), 2.0
-        else:
-            logit, scale = self.motion(feats[1], feats[2], out[2]), 4.0
-        return out, F.interpolate(logit, scale_factor=scale, mode="bilinear", align_corners=False)
+        logit = self.motion.run(x, out, feats)
+        return out, F.interpolate(logit, scale_factor=self.motion.SCALE, mode="bilinear", align_corners=False)
 
 
 def build(variant, motion=False):

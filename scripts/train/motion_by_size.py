@@ -4,20 +4,22 @@
     .venv-train/bin/python scripts/train/motion_by_size.py MODEL DATA [--gate 0.98] [--split val] [--limit 150]
 
 For each pair of the split (the first LIMIT) whose moving.png marks 25 or more pixels, it runs the
-model (ONNX Runtime, frames as its metadata says: gray/255 replicated to 3 channels, cropped to
-a multiple of 16) and counts the object's pixels whose probability of independent motion
+model (ONNX Runtime, frames as eval_onnx.py feeds them: value/255, cropped to the model's size
+multiple) and counts the object's pixels whose probability of independent motion
 (sigmoid of the fifth channel, `moving_logit`) is at least GATE. Per size class of the object
 (pixels at the data's resolution) it prints the pairs, those with 25 or more pixels over the gate
 (as `eval_onnx.py --motion-gates` counts a pair as seen) and the mean share of the object's
 pixels over it. Needs numpy, pillow and onnxruntime.
 """
 import argparse
-import json
 import os
 import sys
 
 import numpy as np
-from PIL import Image
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from data import DataError, load_split  # noqa: E402
 
 SIZES = ((25, 100), (100, 400), (400, 1500), (1500, None))
 
@@ -35,9 +37,6 @@ def main(argv=None):
         a.error(f"--gate {args.gate} must be between 0 and 1")
     import onnxruntime as ort
 
-    man = os.path.join(args.data, "manifest.json")
-    if not os.path.exists(man):
-        sys.exit(f"error: {man} not found: DATA must be a `minnav gen-data` folder")
     so = ort.SessionOptions()
     so.intra_op_num_threads = args.threads
     try:
@@ -47,21 +46,18 @@ def main(argv=None):
     meta = sess.get_modelmeta().custom_metadata_map
     if "moving_logit" not in meta.get("minnav.output_layout", ""):
         sys.exit(f"error: {args.model} has no motion head (no moving_logit in minnav.output_layout)")
-    with open(man) as f:
-        pairs = [p for p in json.load(f)["pairs"] if p["split"] == args.split][: args.limit]
+    mult = int(meta.get("minnav.size_multiple", "16"))
+    try:
+        pairs = load_split(args.data, args.split, args.limit, log=None)
+    except DataError as e:
+        sys.exit(f"error: {e}")
     rows = []
-    for p in pairs:
-        d = os.path.join(args.data, p["id"])
-        mv = os.path.join(d, "moving.png")
-        if not os.path.exists(mv):
+    for frames, _, entry in pairs:
+        mask = entry["moving"]
+        if mask is None or mask.sum() < 25:
             continue
-        mask = np.asarray(Image.open(mv)) > 127
-        if mask.sum() < 25:
-            continue
-        f1, f2 = (np.asarray(Image.open(os.path.join(d, n)).convert("L")).astype(np.float32) / 255.0 for n in ("frame1.png", "frame2.png"))
-        h, w = f1.shape[0] // 16 * 16, f1.shape[1] // 16 * 16
-        x = np.stack([f1[:h, :w]] * 3 + [f2[:h, :w]] * 3)[None]
-        y = sess.run(None, {sess.get_inputs()[0].name: x})[0][0]
+        h, w = frames.shape[1] // mult * mult, frames.shape[2] // mult * mult
+        y = sess.run(None, {"frames": frames[None, :, :h, :w].astype(np.float32) / 255.0})[0][0]
         prob = 1.0 / (1.0 + np.exp(-y[4]))
         m = mask[:h, :w]
         rows.append((int(m.sum()), int((prob[m] >= args.gate).sum())))

@@ -153,7 +153,7 @@ def init_from_onnx(net, path, variant):
     # network's head keeps its initialisation, as it does when the file has none.
     if any(k.startswith("motion.") for k in weights):
         kind = meta.get("minnav.motion_head", "small")
-        if kind != getattr(net, "motion_kind", None):
+        if kind != net.motion_kind:
             print(f"{path}: its {kind} motion head is not loaded into a network with {net.motion_kind or 'no'} motion head", flush=True)
             weights = {k: v for k, v in weights.items() if not k.startswith("motion.")}
     # A motion head the file lacks keeps its initialisation (train.py --motion starts it there).

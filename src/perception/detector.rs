@@ -412,13 +412,18 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
     // the epipolar lines, so its rim fails the first test too (seeds 132 and 148: the threat
     // was confirmed 0.35 and 0.4 s sooner with the rim).
     let near_loom = loom.contains(&true).then(|| dilate(&loom, w, h, 2));
-    // With a motion head's probabilities and `min_moving_prob`, those replace the flow tests.
-    // With `moving_grow_prob` the blob takes in the less likely pixels around the sure ones.
-    let head = (cfg.min_moving_prob > 0.0 && flow.moving.len() == w * h).then_some(cfg.min_moving_prob as f32);
-    let grow = match head {
-        Some(p) if cfg.moving_grow_prob > 0.0 => p.min(cfg.moving_grow_prob as f32),
-        _ => head.unwrap_or(0.0),
-    };
+    // With a motion head's probabilities and `min_moving_prob`, those replace the flow tests:
+    // (sure, grow), a blob being the pixels at `grow` or more that hold one at `sure` or more
+    // (`moving_grow_prob`, hysteresis; without it both are `min_moving_prob`).
+    let head = (cfg.min_moving_prob > 0.0 && flow.moving.len() == w * h).then(|| {
+        let sure = cfg.min_moving_prob as f32;
+        let grow = if cfg.moving_grow_prob > 0.0 {
+            sure.min(cfg.moving_grow_prob as f32)
+        } else {
+            sure
+        };
+        (sure, grow)
+    });
     let hot: Vec<bool> = (0..w * h)
         .map(|i| {
             let (c, r) = (i % w, i / w);
@@ -428,7 +433,7 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
                 let b = border as f32;
                 x >= b && y >= b && x < (w - border) as f32 && y < (h - border) as f32
             };
-            if head.is_some() {
+            if let Some((_, grow)) = head {
                 return inside && stays && flow.moving[i] >= grow;
             }
             let [a, b] = indep[i];
@@ -465,7 +470,7 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
         if n < min_px || sm < cfg.min_independent_sigmas * ss {
             return;
         }
-        if head.is_some_and(|p| p > grow && !region.iter().any(|&i| flow.moving[i] >= p)) {
+        if head.is_some_and(|(sure, grow)| sure > grow && !region.iter().any(|&i| flow.moving[i] >= sure)) {
             return;
         }
         let rejection = images
