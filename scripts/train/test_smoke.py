@@ -35,6 +35,7 @@ import eval_onnx  # noqa: E402
 import export  # noqa: E402
 import fixture  # noqa: E402
 import motion_by_size  # noqa: E402
+import summary  # noqa: E402
 import loss  # noqa: E402
 import model  # noqa: E402
 import train  # noqa: E402
@@ -440,6 +441,12 @@ class TrainAndExport(unittest.TestCase):
         self.assertIn(f"object 400-1500 px: {n_val} pairs, seen in {n_val}, mean share of its pixels over the gate 1.00", buf.getvalue())
         with self.assertRaises(SystemExit):  # a model without the head
             motion_by_size.main([plain, self.data])
+        # the run's summary reports the head's validation loss, and its best
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            summary.main([os.path.join(motion_run, "log.jsonl")])
+        best = min(r["val_motion_loss"] for r in vals)
+        self.assertIn(f"best val motion loss {best:.4f} at step", buf.getvalue())
         # its fixture has the head's probability, as ONNX Runtime gives it
         fx = os.path.join(self.tmp, "fixture")
         ck_path = os.path.join(motion_run, "checkpoints", "last.pt")
