@@ -23,7 +23,9 @@ EdgeFlowNet; the code is our own. LeakyReLU(0.1), no normalisation layers.
 Optionally (`build(variant, motion=True)`) a motion head (MotionHead) reads the decoder's features
 at 1/8 and 1/4 and the 1/4 estimate and predicts, per pixel, the logit that it lies on an object
 that moves on its own (`motion="wide"`: WideMotionHead, with the features from 1/16 to 1/2 and a
-global context; `motion="warp"`: WarpMotionHead, that and the photometric residual of the flow). The exported model then has a fifth output channel (export.py). It is
+global context; `motion="warp"`: WarpMotionHead, that and the photometric residual of the flow;
+`motion="twin"`: TwinMotionHead, the wide head over a trainable twin of the encoder). The
+exported model then has a fifth output channel (export.py). It is
 trained on the generator's moving.png masks with the flow network frozen (train.py --motion), so
 the flow and its sigma are those of the model it starts from: the paper's sigma, trained by Eq. 1
 to the flow's error, is as high on the scene's hard static pixels as on a thrown object
@@ -181,8 +183,48 @@ class WarpMotionHead(WideMotionHead):
         return self(feats[0], feats[1], feats[2], out[2], feats[3], out[3], e4, e2)
 
 
+class TwinMotionHead(WideMotionHead):
+    """The wide head over features of its own (`--motion-head twin`): a trainable twin of the
+    flow network's encoder, started from its weights (`copy_encoder`), reads the two frames and
+    the photometric residual of the network's flow (a seventh input channel, its weights started
+    at 0), and the wide head's decoder reads the twin's maps at 1/16 to 1/2 with the flow's 1/4
+    and 1/2 estimates and the residual. Why: with the flow network frozen, its features describe
+    the flow it gives a thrown ball, which follows what lies behind it; no head on them was sure
+    of most of a near ball (models/MODEL_CARD.md, "A wider motion head"). The twin learns what
+    tells the ball apart, and the flow stays the shipped network's to the bit."""
+
+    def __init__(self, c4, c3, c2, c1):
+        super().__init__(c4, c3, c2, c1, extra=1)
+        self.enc1 = nn.Sequential(conv(7, c1, 7, 2), conv(c1, c1))
+        self.enc2 = nn.Sequential(conv(c1, c2, 5, 2), ResBlock(c2))
+        self.enc3 = nn.Sequential(conv(c2, c3, 3, 2), ResBlock(c3))
+        self.enc4 = nn.Sequential(conv(c3, c4, 3, 2), ResBlock(c4))
+
+    @torch.no_grad()
+    def copy_encoder(self, net):
+        """Start the twin at the flow network `net`'s encoder; the residual's input weights at 0."""
+        for name in ("enc1", "enc2", "enc3", "enc4"):
+            mine, theirs = getattr(self, name).state_dict(), getattr(net, name).state_dict()
+            for k, v in theirs.items():
+                if k == "0.0.weight" and name == "enc1":
+                    mine[k][:, :6].copy_(v)
+                    mine[k][:, 6:].zero_()
+                else:
+                    mine[k].copy_(v)
+            getattr(self, name).load_state_dict(mine)
+
+    def run(self, x, out, feats):
+        with torch.no_grad():
+            r = warp_residual(x, out[4][:, :2])
+        e1 = self.enc1(torch.cat([x - 0.5, r], dim=1))
+        e2 = self.enc2(e1)
+        e3 = self.enc3(e2)
+        e4 = self.enc4(e3)
+        return self(e4, e3, e2, out[2], e1, out[3], (F.avg_pool2d(r, 4),), (F.avg_pool2d(r, 2),))
+
+
 # `--motion-head` names and their classes, each built from the channels at 1/16, 1/8, 1/4 and 1/2.
-MOTION_HEAD_CLASSES = {"small": MotionHead, "wide": WideMotionHead, "warp": WarpMotionHead}
+MOTION_HEAD_CLASSES = {"small": MotionHead, "wide": WideMotionHead, "warp": WarpMotionHead, "twin": TwinMotionHead}
 MOTION_HEADS = tuple(MOTION_HEAD_CLASSES)
 
 

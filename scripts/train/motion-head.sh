@@ -8,8 +8,8 @@
 # THREADS (2) sets torch's and gen-data's threads, POS_WEIGHT (10) a moving pixel's weight in the
 # cross-entropy, STEPS (60000: 16500 past the shipped model's 43500) where it stops, RUN
 # (half-motion-head) the run's folder under models/train and INIT (models/minnav_flow.onnx) the flow
-# model it starts from, HEAD (small) the head: small (model.MotionHead) or wide
-# (model.WideMotionHead; a head of the other kind in INIT is not loaded), CROP (256x192) the training
+# model it starts from, HEAD (small) the head: small (model.MotionHead), wide
+# (model.WideMotionHead), warp or twin (model.WarpMotionHead, model.TwinMotionHead; a head of another kind in INIT is not loaded), CROP (256x192) the training
 # crops (validation is on whole frames), LR (1e-3) Adam's step size (a resume takes the new one).
 # Export: scripts/train/export.py --checkpoint RUN/checkpoints/best.pt.
 set -euo pipefail

@@ -475,6 +475,27 @@ class TrainAndExport(unittest.TestCase):
         self.assertGreater(np.abs(yw[:, 4] - y5[:, 4]).max(), 1e-3)
         with self.assertRaises(SystemExit):
             self.run_train(wide_run, 10, resume=True, extra=["--motion"])
+        # the twin head, from the plain model: its encoder starts as the flow network's (the
+        # residual's input weights at 0) and learns, the flow stays the plain model's, and its
+        # export runs in ONNX Runtime with the plain model's four channels
+        twin = model.build("half", "twin")
+        train.init_from_onnx(twin, plain, "half")
+        w = twin.motion.enc1[0][0].weight
+        self.assertTrue(torch.equal(w[:, :6], ref.enc1[0][0].weight) and not w[:, 6:].any())
+        self.assertTrue(torch.equal(twin.motion.enc4[1].c2.weight, ref.enc4[1].c2.weight))
+        twin_run = os.path.join(self.tmp, "twin")
+        self.run_train(twin_run, 4, extra=["--motion", "--motion-head", "twin", "--init-onnx", plain, "--lr", "1e-2"])
+        ck = torch.load(os.path.join(twin_run, "checkpoints", "last.pt"), weights_only=False)
+        for k, v in ref.state_dict().items():
+            self.assertTrue(torch.equal(v, ck["model"][k]), k)
+            if k.startswith("enc") and k.endswith("weight"):
+                self.assertFalse(torch.equal(v, ck["model"]["motion." + k]), f"the twin's {k} learned nothing")
+        twin_out = os.path.join(self.tmp, "twin.onnx")
+        export.main(["--checkpoint", os.path.join(twin_run, "checkpoints", "last.pt"), "--out", twin_out])
+        self.assertEqual({p.key: p.value for p in onnx.load(twin_out).metadata_props}["minnav.motion_head"], "twin")
+        yt = onnxruntime.InferenceSession(twin_out, providers=["CPUExecutionProvider"]).run(None, {"frames": x})[0]
+        self.assertEqual(yt.shape, (1, 5, 48, 64))
+        np.testing.assert_allclose(yt[:, :4], y4, atol=1e-5)
         with self.assertRaises(SystemExit):
             train.parse_args(["--data", self.data, "--run-dir", motion_run, "--motion", "--moving-weight", "2"])
         with self.assertRaises(ValueError):

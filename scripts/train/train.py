@@ -94,8 +94,10 @@ def parse_args(argv=None):
         choices=MOTION_HEADS,
         default="small",
         help="with --motion: small (model.MotionHead, 1/8 and 1/4 features), wide "
-        "(model.WideMotionHead: 1/16 to 1/2 features, dilated convolutions, a global context) or "
-        "warp (model.WarpMotionHead: the wide head with the photometric residual of the flow)",
+        "(model.WideMotionHead: 1/16 to 1/2 features, dilated convolutions, a global context), "
+        "warp (model.WarpMotionHead: the wide head with the photometric residual of the flow) or "
+        "twin (model.TwinMotionHead: the wide head over a trainable twin of the flow encoder, "
+        "started from its weights, that also reads the residual)",
     )
     args = a.parse_args(argv)
     if not args.motion_pos_weight > 0:
@@ -166,6 +168,10 @@ def init_from_onnx(net, path, variant):
         if weights[k].shape != v.shape:
             raise InitError(f"{path}: {k} has shape {tuple(weights[k].shape)}, the network {tuple(v.shape)}")
         v.copy_(weights[k])
+    # A head with an encoder of its own (model.TwinMotionHead) that the file did not hold starts
+    # at the flow network's encoder.
+    if net.motion is not None and hasattr(net.motion, "copy_encoder") and not any(k.startswith("motion.") for k in weights):
+        net.motion.copy_encoder(net)
     try:
         return int(meta.get("minnav.train_steps", "0"))
     except ValueError:
