@@ -82,14 +82,19 @@ fn rust_output_equals_pytorch_on_the_committed_fixture() {
 }
 
 /// The candidates with a motion head (`models/minnav_flow_motion.onnx`, models/MODEL_CARD.md "A
-/// motion head", and `models/minnav_flow_motion_wide.onnx`, "A wider motion head"): trained
+/// motion head", `models/minnav_flow_motion_wide.onnx`, "A wider motion head", and
+/// `models/minnav_flow_motion_twin.onnx`, "A motion head with an encoder of its own"): trained
 /// with the shipped network frozen, their flow and sigma are the shipped model's, and their
 /// fifth channel reaches the flow field as probabilities.
 #[test]
 fn the_motion_head_models_keep_the_shipped_flow_and_add_a_probability_of_motion() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let shipped = root.join("models/minnav_flow.onnx");
-    for name in ["minnav_flow_motion.onnx", "minnav_flow_motion_wide.onnx"] {
+    for name in [
+        "minnav_flow_motion.onnx",
+        "minnav_flow_motion_wide.onnx",
+        "minnav_flow_motion_twin.onnx",
+    ] {
         let motion = root.join("models").join(name);
         if !(shipped.exists() && motion.exists()) {
             eprintln!("SKIPPED: models/minnav_flow.onnx or models/{name} is not there");
