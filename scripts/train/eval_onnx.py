@@ -72,6 +72,21 @@ def spearman(a, b):
     return float((ra * rb).sum() / np.sqrt((ra * ra).sum() * (rb * rb).sum()))
 
 
+def open_model(path, threads):
+    """An ONNX Runtime CPU session of the model at `path` and its metadata; a clear exit if it
+    cannot be loaded."""
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = threads
+    so.inter_op_num_threads = 1
+    try:
+        sess = ort.InferenceSession(path, so, providers=["CPUExecutionProvider"])
+    except Exception as e:  # ONNX Runtime raises several kinds for unreadable models
+        sys.exit(f"error: cannot load {path}: {e}")
+    return sess, sess.get_modelmeta().custom_metadata_map
+
+
 def main():
     a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     a.add_argument("model")
@@ -92,13 +107,7 @@ def main():
         a.error(f"--motion-gates {args.motion_gates!r}: give probabilities separated by commas, e.g. 0.5,0.8")
     if any(not 0.0 < g < 1.0 for g in pgates):
         a.error(f"--motion-gates {args.motion_gates!r}: each must lie strictly between 0 and 1")
-    import onnxruntime as ort
-
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = args.threads
-    so.inter_op_num_threads = 1
-    sess = ort.InferenceSession(args.model, so, providers=["CPUExecutionProvider"])
-    meta = sess.get_modelmeta().custom_metadata_map
+    sess, meta = open_model(args.model, args.threads)
     layout = meta.get("minnav.output_layout")
     if layout not in ("flow_x,flow_y,log_sigma_x,log_sigma_y", "flow_x,flow_y,log_sigma_x,log_sigma_y,moving_logit"):
         sys.exit(f"error: {args.model}: minnav.output_layout is {layout!r}, not a layout this script reads")

@@ -183,6 +183,25 @@ class WarpMotionHead(WideMotionHead):
         return self(feats[0], feats[1], feats[2], out[2], feats[3], out[3], e4, e2)
 
 
+def encoder(cin, c1, c2, c3, c4):
+    """The flow network's encoder: its stages to 1/2, 1/4, 1/8 and 1/16, from `cin` input channels."""
+    return (
+        nn.Sequential(conv(cin, c1, 7, 2), conv(c1, c1)),
+        nn.Sequential(conv(c1, c2, 5, 2), ResBlock(c2)),
+        nn.Sequential(conv(c2, c3, 3, 2), ResBlock(c3)),
+        nn.Sequential(conv(c3, c4, 3, 2), ResBlock(c4)),
+    )
+
+
+def encode(stages, x):
+    """Each stage's output, finest first: 1/2, 1/4, 1/8, 1/16."""
+    out = []
+    for stage in stages:
+        x = stage(x)
+        out.append(x)
+    return out
+
+
 class TwinMotionHead(WideMotionHead):
     """The wide head over features of its own (`--motion-head twin`): a trainable twin of the
     flow network's encoder, started from its weights (`copy_encoder`), reads the two frames and
@@ -195,10 +214,7 @@ class TwinMotionHead(WideMotionHead):
 
     def __init__(self, c4, c3, c2, c1):
         super().__init__(c4, c3, c2, c1, extra=1)
-        self.enc1 = nn.Sequential(conv(7, c1, 7, 2), conv(c1, c1))
-        self.enc2 = nn.Sequential(conv(c1, c2, 5, 2), ResBlock(c2))
-        self.enc3 = nn.Sequential(conv(c2, c3, 3, 2), ResBlock(c3))
-        self.enc4 = nn.Sequential(conv(c3, c4, 3, 2), ResBlock(c4))
+        self.enc1, self.enc2, self.enc3, self.enc4 = encoder(7, c1, c2, c3, c4)
 
     @torch.no_grad()
     def copy_encoder(self, net):
@@ -216,10 +232,7 @@ class TwinMotionHead(WideMotionHead):
     def run(self, x, out, feats):
         with torch.no_grad():
             r = warp_residual(x, out[4][:, :2])
-        e1 = self.enc1(torch.cat([x - 0.5, r], dim=1))
-        e2 = self.enc2(e1)
-        e3 = self.enc3(e2)
-        e4 = self.enc4(e3)
+        e1, e2, e3, e4 = encode((self.enc1, self.enc2, self.enc3, self.enc4), torch.cat([x - 0.5, r], dim=1))
         return self(e4, e3, e2, out[2], e1, out[3], (F.avg_pool2d(r, 4),), (F.avg_pool2d(r, 2),))
 
 
@@ -253,10 +266,7 @@ class MinNavFlowNet(nn.Module):
         c0, c1, c2, c3, c4 = [max(4, int(round(c * width))) for c in FULL_CHANNELS]
         self.channels = (c0, c1, c2, c3, c4)
         # Encoder.
-        self.enc1 = nn.Sequential(conv(6, c1, 7, 2), conv(c1, c1))  # 1/2
-        self.enc2 = nn.Sequential(conv(c1, c2, 5, 2), ResBlock(c2))  # 1/4
-        self.enc3 = nn.Sequential(conv(c2, c3, 3, 2), ResBlock(c3))  # 1/8
-        self.enc4 = nn.Sequential(conv(c3, c4, 3, 2), ResBlock(c4))  # 1/16
+        self.enc1, self.enc2, self.enc3, self.enc4 = encoder(6, c1, c2, c3, c4)  # 1/2 .. 1/16
         # Level 1 (1/16).
         self.dec4 = conv(c4, c4)
         self.head1 = nn.Conv2d(c4, 4, 3, padding=1)
@@ -298,10 +308,7 @@ class MinNavFlowNet(nn.Module):
                 f"to a multiple of {SIZE_MULTIPLE} in both dimensions"
             )
         x0 = x - 0.5
-        e1 = self.enc1(x0)
-        e2 = self.enc2(e1)
-        e3 = self.enc3(e2)
-        e4 = self.enc4(e3)
+        e1, e2, e3, e4 = encode((self.enc1, self.enc2, self.enc3, self.enc4), x0)
         f = self.dec4(e4)
         p = self.head1(f)
         out, feats = [p], [f]

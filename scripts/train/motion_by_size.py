@@ -20,6 +20,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from data import DataError, load_split  # noqa: E402
+from eval_onnx import open_model  # noqa: E402
 
 SIZES = ((25, 100), (100, 400), (400, 1500), (1500, None))
 
@@ -35,15 +36,7 @@ def main(argv=None):
     args = a.parse_args(argv)
     if not 0.0 < args.gate < 1.0:
         a.error(f"--gate {args.gate} must be between 0 and 1")
-    import onnxruntime as ort
-
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = args.threads
-    try:
-        sess = ort.InferenceSession(args.model, so, providers=["CPUExecutionProvider"])
-    except Exception as e:  # ONNX Runtime raises several kinds for unreadable models
-        sys.exit(f"error: cannot load {args.model}: {e}")
-    meta = sess.get_modelmeta().custom_metadata_map
+    sess, meta = open_model(args.model, args.threads)
     if "moving_logit" not in meta.get("minnav.output_layout", ""):
         sys.exit(f"error: {args.model} has no motion head (no moving_logit in minnav.output_layout)")
     mult = int(meta.get("minnav.size_multiple", "16"))
