@@ -547,6 +547,25 @@ pub struct NavigatorConfig {
     /// forward (false, the value for configs written before the key: forward).
     #[serde(default)]
     pub retreat_when_cut: bool,
+    /// Keys that differ with one flow source, `[navigator.onnx]` and so on (see
+    /// [`Config::for_flow`]): the exploratory move makes the parallax that tells free space,
+    /// and an estimator with more error needs more of it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle: Option<NavigatorOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dis: Option<NavigatorOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub farneback: Option<NavigatorOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub onnx: Option<NavigatorOverride>,
+}
+
+flow_source_keys! {
+    /// Navigator keys set for one flow source; those left out keep `[navigator]`'s value.
+    NavigatorOverride for NavigatorConfig {
+        explore_speed_x_m_s: f64,
+        explore_speed_y_m_s: f64,
+    }
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -595,6 +614,25 @@ pub struct DodgeConfig {
     /// the key: the disc).
     #[serde(default)]
     pub rim_outline: bool,
+    /// Keys that differ with one flow source, `[dodge.onnx]` and so on (see
+    /// [`Config::for_flow`]): backing off gives an object seen early longer to pass, and
+    /// takes the vehicle along the path of one seen late.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle: Option<DodgeOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dis: Option<DodgeOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub farneback: Option<DodgeOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub onnx: Option<DodgeOverride>,
+}
+
+flow_source_keys! {
+    /// Dodge keys set for one flow source; those left out keep `[dodge]`'s value.
+    DodgeOverride for DodgeConfig {
+        backward_share: f64,
+        backward_every_s: f64,
+    }
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -757,20 +795,28 @@ impl Config {
         if !c.detector.looming_flow_sources.contains(&flow) {
             c.detector.min_looming_per_s = 0.0;
         }
-        let (d, m) = (&c.detector, &c.memory);
-        let (od, om) = match flow {
-            FlowKind::Oracle => (&d.oracle, &m.oracle),
-            FlowKind::Dis => (&d.dis, &m.dis),
-            FlowKind::Farneback => (&d.farneback, &m.farneback),
-            FlowKind::Onnx => (&d.onnx, &m.onnx),
+        let (d, m, n, g) = (&c.detector, &c.memory, &c.navigator, &c.dodge);
+        let (od, om, on, og) = match flow {
+            FlowKind::Oracle => (&d.oracle, &m.oracle, &n.oracle, &g.oracle),
+            FlowKind::Dis => (&d.dis, &m.dis, &n.dis, &g.dis),
+            FlowKind::Farneback => (&d.farneback, &m.farneback, &n.farneback, &g.farneback),
+            FlowKind::Onnx => (&d.onnx, &m.onnx, &n.onnx, &g.onnx),
         };
         let detector = od.as_ref().map(|o| d.overridden(o));
         let memory = om.as_ref().map(|o| m.overridden(o));
+        let navigator = on.as_ref().map(|o| n.overridden(o));
+        let dodge = og.as_ref().map(|o| g.overridden(o));
         if let Some(d) = detector {
             c.detector = d;
         }
         if let Some(m) = memory {
             c.memory = m;
+        }
+        if let Some(n) = navigator {
+            c.navigator = n;
+        }
+        if let Some(g) = dodge {
+            c.dodge = g;
         }
         c
     }
@@ -1007,8 +1053,27 @@ impl Config {
         range("navigator.max_retreats", self.navigator.max_retreats as f64, 0.0, 100.0)?;
         nonneg("dodge.memory_clearance_m", self.dodge.memory_clearance_m)?;
         let n = &self.navigator;
-        nonneg("navigator.explore_speed_x_m_s", n.explore_speed_x_m_s)?;
-        nonneg("navigator.explore_speed_y_m_s", n.explore_speed_y_m_s)?;
+        // The keys a flow source may set, checked under the name they were given.
+        macro_rules! navigator_keys {
+            ($n:expr, $p:literal) => {{
+                let n = $n;
+                nonneg(concat!($p, ".explore_speed_x_m_s"), n.explore_speed_x_m_s)?;
+                nonneg(concat!($p, ".explore_speed_y_m_s"), n.explore_speed_y_m_s)?;
+            }};
+        }
+        navigator_keys!(n, "navigator");
+        if let Some(o) = &n.oracle {
+            navigator_keys!(n.overridden(o), "navigator.oracle");
+        }
+        if let Some(o) = &n.dis {
+            navigator_keys!(n.overridden(o), "navigator.dis");
+        }
+        if let Some(o) = &n.farneback {
+            navigator_keys!(n.overridden(o), "navigator.farneback");
+        }
+        if let Some(o) = &n.onnx {
+            navigator_keys!(n.overridden(o), "navigator.onnx");
+        }
         pos("navigator.explore_duration_s", n.explore_duration_s)?;
         pos("navigator.align_gain_x", n.align_gain_x)?;
         nonneg("navigator.align_gain_y", n.align_gain_y)?;
@@ -1048,8 +1113,26 @@ impl Config {
         nonneg("dodge.reaction_s", dg.reaction_s)?;
         range("dodge.max_blocked_fraction", dg.max_blocked_fraction, 0.0, 1.0)?;
         range("dodge.brake_fraction", dg.brake_fraction, 0.0, 1.0)?;
-        range("dodge.backward_share", dg.backward_share, 0.0, 2.0)?;
-        nonneg("dodge.backward_every_s", dg.backward_every_s)?;
+        macro_rules! dodge_keys {
+            ($g:expr, $p:literal) => {{
+                let g = $g;
+                range(concat!($p, ".backward_share"), g.backward_share, 0.0, 2.0)?;
+                nonneg(concat!($p, ".backward_every_s"), g.backward_every_s)?;
+            }};
+        }
+        dodge_keys!(dg, "dodge");
+        if let Some(o) = &dg.oracle {
+            dodge_keys!(dg.overridden(o), "dodge.oracle");
+        }
+        if let Some(o) = &dg.dis {
+            dodge_keys!(dg.overridden(o), "dodge.dis");
+        }
+        if let Some(o) = &dg.farneback {
+            dodge_keys!(dg.overridden(o), "dodge.farneback");
+        }
+        if let Some(o) = &dg.onnx {
+            dodge_keys!(dg.overridden(o), "dodge.onnx");
+        }
         nonneg("dodge.refractory_s", dg.refractory_s)?;
         nonneg("dodge.frame_zone_m", dg.frame_zone_m)?;
         nonneg("dodge.rim_radii", dg.rim_radii)?;
@@ -1285,6 +1368,37 @@ mod tests {
         assert!(e.contains("memory.onnx.clear_margin_m"), "{e}");
         let e = with("[memory.onnx]\nkeep_s = 2.0").unwrap_err().to_string();
         assert!(e.contains("keep_s"), "{e}");
+    }
+
+    #[test]
+    fn navigator_and_dodge_keys_of_one_flow_source_replace_the_common_ones_for_that_source_only() {
+        use crate::flow::FlowKind;
+        let with = |table: &str| Config::from_toml_str(&shipped_with(table), "x.toml");
+        let c = with("[navigator.onnx]\nexplore_speed_x_m_s = 0.75").unwrap();
+        let c = Config::from_toml_str(
+            &format!("{}\n[dodge.onnx]\nbackward_share = 0.25\n", toml::to_string(&c).unwrap()),
+            "x.toml",
+        )
+        .unwrap();
+        let onnx = c.for_flow(FlowKind::Onnx);
+        assert_eq!((onnx.navigator.explore_speed_x_m_s, onnx.dodge.backward_share), (0.75, 0.25));
+        assert_eq!(
+            onnx.navigator.explore_speed_y_m_s, c.navigator.explore_speed_y_m_s,
+            "keys left out stay"
+        );
+        assert_eq!(onnx.dodge.backward_every_s, c.dodge.backward_every_s, "keys left out stay");
+        for other in [FlowKind::Oracle, FlowKind::Dis, FlowKind::Farneback] {
+            let o = c.for_flow(other);
+            assert_eq!(o.navigator.explore_speed_x_m_s, c.navigator.explore_speed_x_m_s);
+            assert_eq!(o.dodge.backward_share, c.dodge.backward_share);
+        }
+        // Checked like the key it replaces, under its own name; other keys are refused.
+        let e = with("[navigator.dis]\nexplore_speed_y_m_s = -0.1").unwrap_err().to_string();
+        assert!(e.contains("navigator.dis.explore_speed_y_m_s"), "{e}");
+        let e = with("[dodge.onnx]\nbackward_share = 3.0").unwrap_err().to_string();
+        assert!(e.contains("dodge.onnx.backward_share"), "{e}");
+        let e = with("[dodge.onnx]\naccel_m_s2 = 2.0").unwrap_err().to_string();
+        assert!(e.contains("accel_m_s2"), "{e}");
     }
 
     #[test]

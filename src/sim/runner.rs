@@ -926,6 +926,8 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, next: &Frame, flow: &FlowField, k
     let (mut dyn_certain, mut dyn_loom, mut dyn_rated) = (0usize, 0usize, 0usize);
     let (mut dyn_max_rate, mut dyn_min_rate, mut static_abs_rate) = (0f64, 0f64, Vec::new());
     let mut sigmas = [Vec::new(), Vec::new()];
+    // The motion head's probabilities on moving and static pixels: [max, count >= 0.9, >= 0.99].
+    let mut moving = [(0f32, 0usize, 0usize); 2];
     for (i, &o) in frame.object.iter().enumerate() {
         if o == u16::MAX {
             continue;
@@ -945,6 +947,10 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, next: &Frame, flow: &FlowField, k
             static_abs_rate.push(rate[i].abs());
         }
         sigmas[j].push(flow.sigma(i));
+        if let Some(&p) = flow.moving.get(i) {
+            let m = &mut moving[j];
+            *m = (m.0.max(p), m.1 + usize::from(p >= 0.9), m.2 + usize::from(p >= 0.99));
+        }
         if let Some(e) = residual[i] {
             resid[j].push(e);
         }
@@ -983,6 +989,8 @@ fn debug_dynamic(scene: &Scene, frame: &Frame, next: &Frame, flow: &FlowField, k
         static_resid_p50 = pct(&resid[0], 50),
         static_resid_p90 = pct(&resid[0], 90),
         static_resid_p99 = pct(&resid[0], 99),
+        dyn_moving = ?moving[1],
+        static_moving = ?moving[0],
         "detector view"
     );
 }
