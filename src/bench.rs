@@ -14,6 +14,8 @@ use std::sync::Mutex;
 #[derive(Clone, Debug, Serialize)]
 pub struct MethodReport {
     pub name: String,
+    /// The size the simulator rendered for its perception (`[sim]`, or `[sim.<flow>]`).
+    pub render_px: [usize; 2],
     pub runs: usize,
     pub successes: usize,
     /// 0-1.
@@ -30,7 +32,6 @@ pub struct MethodReport {
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchReport {
     pub seeds: [u64; 2],
-    pub render_px: [usize; 2],
     pub methods: Vec<MethodReport>,
     pub wall_time_s: f64,
     pub runs: Vec<RunResult>,
@@ -100,8 +101,10 @@ pub fn run_suite(cfg: &Config, seeds: std::ops::Range<u64>, methods: &[Method], 
                     .collect()
             };
             let n = mine.len().max(1) as f64;
+            let sim = m.sim_config(cfg);
             MethodReport {
                 name,
+                render_px: [sim.render_width_px, sim.render_height_px],
                 runs: mine.len(),
                 successes,
                 success_rate: successes as f64 / n,
@@ -115,7 +118,6 @@ pub fn run_suite(cfg: &Config, seeds: std::ops::Range<u64>, methods: &[Method], 
         .collect();
     BenchReport {
         seeds: [seeds.start, seeds.end],
-        render_px: [cfg.sim.render_width_px, cfg.sim.render_height_px],
         methods: methods_out,
         wall_time_s: start.elapsed().as_secs_f64(),
         runs,

@@ -96,6 +96,16 @@ pub struct SimConfig {
     /// False (the default, and for configs written before the key): the estimator's own.
     #[serde(default)]
     pub oracle_motion: bool,
+    /// Keys that differ with one flow source, `[sim.onnx]` and so on (see
+    /// [`Config::for_flow`]): the network's flow is too coarse at the size the true flow needs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle: Option<SimOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dis: Option<SimOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub farneback: Option<SimOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub onnx: Option<SimOverride>,
 }
 
 /// The three consumers of flow in MinNav's perception.
@@ -376,6 +386,14 @@ macro_rules! flow_source_keys {
             }
         }
     };
+}
+
+flow_source_keys! {
+    /// Simulator keys set for one flow source; those left out keep `[sim]`'s value.
+    SimOverride for SimConfig {
+        render_width_px: usize,
+        render_height_px: usize,
+    }
 }
 
 flow_source_keys! {
@@ -787,25 +805,30 @@ impl Config {
     }
 
     /// The configuration as used with flow from `flow`: the detector's looming cue is off
-    /// unless `detector.looming_flow_sources` lists it, and the keys of `[detector.<flow>]`
-    /// and `[memory.<flow>]` replace `[detector]`'s and `[memory]`'s.
+    /// unless `detector.looming_flow_sources` lists it, and the keys of `[sim.<flow>]`,
+    /// `[detector.<flow>]`, `[memory.<flow>]`, `[navigator.<flow>]` and `[dodge.<flow>]`
+    /// replace the common tables'.
     pub fn for_flow(&self, flow: crate::flow::FlowKind) -> Config {
         use crate::flow::FlowKind;
         let mut c = self.clone();
         if !c.detector.looming_flow_sources.contains(&flow) {
             c.detector.min_looming_per_s = 0.0;
         }
-        let (d, m, n, g) = (&c.detector, &c.memory, &c.navigator, &c.dodge);
-        let (od, om, on, og) = match flow {
-            FlowKind::Oracle => (&d.oracle, &m.oracle, &n.oracle, &g.oracle),
-            FlowKind::Dis => (&d.dis, &m.dis, &n.dis, &g.dis),
-            FlowKind::Farneback => (&d.farneback, &m.farneback, &n.farneback, &g.farneback),
-            FlowKind::Onnx => (&d.onnx, &m.onnx, &n.onnx, &g.onnx),
+        let (s, d, m, n, g) = (&c.sim, &c.detector, &c.memory, &c.navigator, &c.dodge);
+        let (os, od, om, on, og) = match flow {
+            FlowKind::Oracle => (&s.oracle, &d.oracle, &m.oracle, &n.oracle, &g.oracle),
+            FlowKind::Dis => (&s.dis, &d.dis, &m.dis, &n.dis, &g.dis),
+            FlowKind::Farneback => (&s.farneback, &d.farneback, &m.farneback, &n.farneback, &g.farneback),
+            FlowKind::Onnx => (&s.onnx, &d.onnx, &m.onnx, &n.onnx, &g.onnx),
         };
+        let sim = os.as_ref().map(|o| s.overridden(o));
         let detector = od.as_ref().map(|o| d.overridden(o));
         let memory = om.as_ref().map(|o| m.overridden(o));
         let navigator = on.as_ref().map(|o| n.overridden(o));
         let dodge = og.as_ref().map(|o| g.overridden(o));
+        if let Some(s) = sim {
+            c.sim = s;
+        }
         if let Some(d) = detector {
             c.detector = d;
         }
@@ -930,8 +953,34 @@ impl Config {
             });
         }
         pos("sim.time_limit_s", s.time_limit_s)?;
-        size("sim.render_width_px", s.render_width_px)?;
-        size("sim.render_height_px", s.render_height_px)?;
+        // `$check`'s keys of `$t` under `$p`, and of each flow source's table (`[$p.onnx]` and so
+        // on: the keys a flow source may set) under the name they were given there.
+        macro_rules! per_source {
+            ($check:ident, $t:expr, $p:literal) => {{
+                let t = $t;
+                $check!(t, $p);
+                if let Some(o) = &t.oracle {
+                    $check!(t.overridden(o), concat!($p, ".oracle"));
+                }
+                if let Some(o) = &t.dis {
+                    $check!(t.overridden(o), concat!($p, ".dis"));
+                }
+                if let Some(o) = &t.farneback {
+                    $check!(t.overridden(o), concat!($p, ".farneback"));
+                }
+                if let Some(o) = &t.onnx {
+                    $check!(t.overridden(o), concat!($p, ".onnx"));
+                }
+            }};
+        }
+        macro_rules! sim_keys {
+            ($s:expr, $p:expr) => {{
+                let s = $s;
+                size(concat!($p, ".render_width_px"), s.render_width_px)?;
+                size(concat!($p, ".render_height_px"), s.render_height_px)?;
+            }};
+        }
+        per_source!(sim_keys, s, "sim");
         nonneg("sim.perception_latency_s", s.perception_latency_s)?;
         let f = &self.flow;
         pos("flow.oracle_base_sigma_px", f.oracle_base_sigma_px)?;
@@ -980,9 +1029,8 @@ impl Config {
         range("free_space.accumulate_frames", fs.accumulate_frames as f64, 1.0, 100.0)?;
         range("free_space.baseline_frames", fs.baseline_frames as f64, 1.0, 100.0)?;
         let d = &self.detector;
-        // The keys a flow source may set, checked under the name they were given.
         macro_rules! detector_keys {
-            ($d:expr, $p:literal) => {{
+            ($d:expr, $p:expr) => {{
                 let d = $d;
                 pos(concat!($p, ".min_flow_rad_s"), d.min_flow_rad_s)?;
                 pos(concat!($p, ".min_sigma_px"), d.min_sigma_px)?;
@@ -1000,28 +1048,15 @@ impl Config {
                 range(concat!($p, ".moving_grow_prob"), d.moving_grow_prob, 0.0, 1.0)?;
             }};
         }
-        detector_keys!(d, "detector");
-        if let Some(o) = &d.oracle {
-            detector_keys!(d.overridden(o), "detector.oracle");
-        }
-        if let Some(o) = &d.dis {
-            detector_keys!(d.overridden(o), "detector.dis");
-        }
-        if let Some(o) = &d.farneback {
-            detector_keys!(d.overridden(o), "detector.farneback");
-        }
-        if let Some(o) = &d.onnx {
-            detector_keys!(d.overridden(o), "detector.onnx");
-        }
+        per_source!(detector_keys, d, "detector");
         range("detector.ignore_border_fraction", d.ignore_border_fraction, 0.0, 0.4)?;
         range("detector.min_looming_per_s", d.min_looming_per_s, 0.0, 20.0)?;
         let m = &self.memory;
         nonneg("memory.keep_s", m.keep_s)?;
         range("memory.max_direction_error_deg", m.max_direction_error_deg, 0.0, 90.0)?;
         range("memory.stride_px", m.stride_px as f64, 1.0, 64.0)?;
-        // The keys a flow source may set, checked under the name they were given.
         macro_rules! memory_keys {
-            ($m:expr, $p:literal) => {{
+            ($m:expr, $p:expr) => {{
                 let m = $m;
                 pos(concat!($p, ".range_m"), m.range_m)?;
                 pos(concat!($p, ".min_parallax_px"), m.min_parallax_px)?;
@@ -1033,19 +1068,7 @@ impl Config {
                 range(concat!($p, ".clear_sigmas"), m.clear_sigmas, 0.0, 10.0)?;
             }};
         }
-        memory_keys!(m, "memory");
-        if let Some(o) = &m.oracle {
-            memory_keys!(m.overridden(o), "memory.oracle");
-        }
-        if let Some(o) = &m.dis {
-            memory_keys!(m.overridden(o), "memory.dis");
-        }
-        if let Some(o) = &m.farneback {
-            memory_keys!(m.overridden(o), "memory.farneback");
-        }
-        if let Some(o) = &m.onnx {
-            memory_keys!(m.overridden(o), "memory.onnx");
-        }
+        per_source!(memory_keys, m, "memory");
         nonneg("navigator.memory_clearance_m", self.navigator.memory_clearance_m)?;
         pos("navigator.align_pass_timeout_s", self.navigator.align_pass_timeout_s)?;
         range("navigator.align_max_rechecks", self.navigator.align_max_rechecks as f64, 0.0, 100.0)?;
@@ -1053,27 +1076,14 @@ impl Config {
         range("navigator.max_retreats", self.navigator.max_retreats as f64, 0.0, 100.0)?;
         nonneg("dodge.memory_clearance_m", self.dodge.memory_clearance_m)?;
         let n = &self.navigator;
-        // The keys a flow source may set, checked under the name they were given.
         macro_rules! navigator_keys {
-            ($n:expr, $p:literal) => {{
+            ($n:expr, $p:expr) => {{
                 let n = $n;
                 nonneg(concat!($p, ".explore_speed_x_m_s"), n.explore_speed_x_m_s)?;
                 nonneg(concat!($p, ".explore_speed_y_m_s"), n.explore_speed_y_m_s)?;
             }};
         }
-        navigator_keys!(n, "navigator");
-        if let Some(o) = &n.oracle {
-            navigator_keys!(n.overridden(o), "navigator.oracle");
-        }
-        if let Some(o) = &n.dis {
-            navigator_keys!(n.overridden(o), "navigator.dis");
-        }
-        if let Some(o) = &n.farneback {
-            navigator_keys!(n.overridden(o), "navigator.farneback");
-        }
-        if let Some(o) = &n.onnx {
-            navigator_keys!(n.overridden(o), "navigator.onnx");
-        }
+        per_source!(navigator_keys, n, "navigator");
         pos("navigator.explore_duration_s", n.explore_duration_s)?;
         pos("navigator.align_gain_x", n.align_gain_x)?;
         nonneg("navigator.align_gain_y", n.align_gain_y)?;
@@ -1114,25 +1124,13 @@ impl Config {
         range("dodge.max_blocked_fraction", dg.max_blocked_fraction, 0.0, 1.0)?;
         range("dodge.brake_fraction", dg.brake_fraction, 0.0, 1.0)?;
         macro_rules! dodge_keys {
-            ($g:expr, $p:literal) => {{
+            ($g:expr, $p:expr) => {{
                 let g = $g;
                 range(concat!($p, ".backward_share"), g.backward_share, 0.0, 2.0)?;
                 nonneg(concat!($p, ".backward_every_s"), g.backward_every_s)?;
             }};
         }
-        dodge_keys!(dg, "dodge");
-        if let Some(o) = &dg.oracle {
-            dodge_keys!(dg.overridden(o), "dodge.oracle");
-        }
-        if let Some(o) = &dg.dis {
-            dodge_keys!(dg.overridden(o), "dodge.dis");
-        }
-        if let Some(o) = &dg.farneback {
-            dodge_keys!(dg.overridden(o), "dodge.farneback");
-        }
-        if let Some(o) = &dg.onnx {
-            dodge_keys!(dg.overridden(o), "dodge.onnx");
-        }
+        per_source!(dodge_keys, dg, "dodge");
         nonneg("dodge.refractory_s", dg.refractory_s)?;
         nonneg("dodge.frame_zone_m", dg.frame_zone_m)?;
         nonneg("dodge.rim_radii", dg.rim_radii)?;
@@ -1368,6 +1366,34 @@ mod tests {
         assert!(e.contains("memory.onnx.clear_margin_m"), "{e}");
         let e = with("[memory.onnx]\nkeep_s = 2.0").unwrap_err().to_string();
         assert!(e.contains("keep_s"), "{e}");
+    }
+
+    #[test]
+    fn sim_keys_of_one_flow_source_set_the_render_size_for_that_source_only() {
+        use crate::flow::FlowKind;
+        use crate::sim::runner::Method;
+        let with = |table: &str| Config::from_toml_str(&shipped_with(table), "x.toml");
+        let c = with("[sim.dis]\nrender_width_px = 480").unwrap();
+        let dis = Method::MinNav {
+            flow: FlowKind::Dis,
+            explore: true,
+        };
+        let s = dis.sim_config(&c);
+        assert_eq!(
+            (s.render_width_px, s.render_height_px),
+            (480, c.sim.render_height_px),
+            "keys left out stay"
+        );
+        assert_eq!(c.for_flow(FlowKind::Dis).sim.render_width_px, 480);
+        for other in [FlowKind::Oracle, FlowKind::Farneback] {
+            assert_eq!(c.for_flow(other).sim.render_width_px, c.sim.render_width_px);
+        }
+        assert_eq!(Method::DepthBaseline.sim_config(&c).render_width_px, c.sim.render_width_px);
+        // Checked like the key it replaces, under its own name; other keys are refused.
+        let e = with("[sim.dis]\nrender_height_px = 8").unwrap_err().to_string();
+        assert!(e.contains("sim.dis.render_height_px"), "{e}");
+        let e = with("[sim.dis]\ntime_limit_s = 5.0").unwrap_err().to_string();
+        assert!(e.contains("time_limit_s"), "{e}");
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! The shipped network through the Rust side equals PyTorch on the same input to 1e-4.
 //!
-//! Fixture (`tests/fixtures/onnx_reference/`, written by the training side from the checkpoint
-//! exported as `models/minnav_flow.onnx`): `frame1.png`, `frame2.png` (8-bit grayscale, sides
+//! Fixture (`tests/fixtures/onnx_reference/`, written by the training side
+//! (`scripts/train/fixture.py`) from the checkpoint exported as `models/minnav_flow.onnx`; the
+//! same for the twin candidate under `tests/fixtures/onnx_reference_twin/`): `frame1.png`, `frame2.png` (8-bit grayscale, sides
 //! multiples of 32 so no padding enters), and PyTorch's output on them as `flow.flo`
 //! (flow_x, flow_y) and `sigma.flo` (sigma_x, sigma_y = exp(log_sigma)), and for a model with
 //! a motion head `moving.flo` (its probability of independent motion, then the logit). Until the model ships
@@ -37,15 +38,37 @@ fn on_fixture(fx: &Path, model: &Path) -> minnav::flow::FlowField {
     OnnxFlow::load(&cfg.flow, model).unwrap().estimate(&pair).unwrap()
 }
 
+/// Each model with a committed fixture: the flow network and the twin motion-head candidate
+/// (its fixture written with `fixture.py --from-onnx`, its checkpoint being gone).
+const FIXTURES: [(&str, &str); 2] = [
+    ("models/minnav_flow.onnx", "tests/fixtures/onnx_reference"),
+    ("models/minnav_flow_motion_twin.onnx", "tests/fixtures/onnx_reference_twin"),
+];
+
 #[test]
 fn rust_output_equals_pytorch_on_the_committed_fixture() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let model = root.join("models/minnav_flow.onnx");
-    if !model.exists() {
-        eprintln!("SKIPPED: models/minnav_flow.onnx has not shipped yet; nothing to compare");
-        return;
+    for (model, fx) in FIXTURES {
+        let model = root.join(model);
+        if !model.exists() {
+            eprintln!("SKIPPED: {} has not shipped yet; nothing to compare", model.display());
+            continue;
+        }
+        equals_pytorch(&model, &root.join(fx));
     }
-    let fx = root.join("tests/fixtures/onnx_reference");
+}
+
+#[test]
+fn the_default_model_has_a_committed_fixture() {
+    let cfg = Config::default_config();
+    assert!(
+        FIXTURES.iter().any(|(m, _)| *m == cfg.flow.onnx_model_path),
+        "config/default.toml's flow.onnx_model_path = {:?} has no fixture: write one with scripts/train/fixture.py and list it in FIXTURES",
+        cfg.flow.onnx_model_path
+    );
+}
+
+fn equals_pytorch(model: &Path, fx: &Path) {
     for f in ["frame1.png", "frame2.png", "flow.flo", "sigma.flo"] {
         assert!(
             fx.join(f).is_file(),
@@ -55,19 +78,20 @@ fn rust_output_equals_pytorch_on_the_committed_fixture() {
     }
     let want = Flo::read(&fx.join("flow.flo")).unwrap();
     let want_sigma = Flo::read(&fx.join("sigma.flo")).unwrap();
-    let f = on_fixture(&fx, &model);
+    let f = on_fixture(fx, model);
     assert_eq!((want.width, want.height), (f.width, f.height));
     let max_diff = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
     let ln = |v: &[f32]| v.iter().map(|s| s.ln()).collect::<Vec<_>>();
     let d_flow = max_diff(&f.u, &want.u).max(max_diff(&f.v, &want.v));
     let d_sigma = max_diff(&ln(&f.sigma_u), &ln(&want_sigma.u)).max(max_diff(&ln(&f.sigma_v), &ln(&want_sigma.v)));
-    assert!(d_flow <= 1e-4, "flow differs from PyTorch by up to {d_flow} px");
-    assert!(d_sigma <= 1e-4, "log sigma differs from PyTorch by up to {d_sigma}");
+    let name = model.display();
+    assert!(d_flow <= 1e-4, "{name}: flow differs from PyTorch by up to {d_flow} px");
+    assert!(d_sigma <= 1e-4, "{name}: log sigma differs from PyTorch by up to {d_sigma}");
     let moving = fx.join("moving.flo");
     assert_eq!(
         moving.is_file(),
         !f.moving.is_empty(),
-        "the model {} a motion head but the fixture {} moving.flo: export the fixture with the model",
+        "the model {name} {} a motion head but the fixture {} moving.flo: export the fixture with the model",
         if f.moving.is_empty() { "has no" } else { "has" },
         if moving.is_file() { "has" } else { "lacks" }
     );
@@ -76,7 +100,7 @@ fn rust_output_equals_pytorch_on_the_committed_fixture() {
         let d_moving = max_diff(&f.moving, &want_moving.u);
         assert!(
             d_moving <= 1e-4,
-            "the probability of independent motion differs from PyTorch by up to {d_moving}"
+            "{name}: the probability of independent motion differs from PyTorch by up to {d_moving}"
         );
     }
 }

@@ -13,6 +13,16 @@ OUT/sigma.flo (sigma_x, sigma_y = exp(log_sigma)), and for a model with a motion
 With --onnx it first checks that the ONNX
 file gives PyTorch's output on this input (to --tolerance), so the fixture cannot silently
 belong to another checkpoint than the shipped model.
+
+An export whose checkpoint is gone (checkpoints are not committed) gets its fixture with
+--from-onnx in place of --checkpoint: PyTorch's network is then built as the file's metadata
+says (variant, motion head) and takes the file's own weights (export.py names each initializer
+after its state_dict key), so the comparison is still PyTorch's arithmetic against ONNX
+Runtime's on the same weights:
+
+    .venv-train/bin/python scripts/train/fixture.py --from-onnx \
+        --onnx models/minnav_flow_motion_twin.onnx --pair tests/fixtures/onnx_reference \
+        --out tests/fixtures/onnx_reference_twin
 """
 
 import argparse
@@ -40,16 +50,48 @@ def load(checkpoint):
     return ExportWrapper(net).eval(), ck
 
 
+def load_onnx(path):
+    """The network that `path` (written by export.py) was exported from, with its weights."""
+    import train
+
+    try:
+        import onnx
+
+        meta = {p.key: p.value for p in onnx.load(path).metadata_props}
+    except Exception as e:  # onnx raises several kinds for unreadable or non-ONNX files
+        sys.exit(f"error: cannot read {path} as an ONNX model: {e}")
+    variant = meta.get("minnav.variant")
+    if variant is None:
+        sys.exit(f"error: {path} has no minnav.variant metadata: was it written by export.py?")
+    layout = meta.get("minnav.output_layout", "")
+    motion = meta.get("minnav.motion_head", "small") if "moving_logit" in layout else False
+    try:
+        net = build(variant, motion)
+        step = train.init_from_onnx(net, path, variant)
+    except (ValueError, train.InitError) as e:
+        sys.exit(f"error: {e}")
+    return ExportWrapper(net).eval(), {"step": step, "variant": variant}
+
+
 def main(argv=None):
     a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    a.add_argument("--checkpoint", required=True, help="the checkpoint exported as the shipped model")
+    a.add_argument("--checkpoint", help="the checkpoint exported as the shipped model")
+    a.add_argument(
+        "--from-onnx",
+        action="store_true",
+        help="no checkpoint: PyTorch's network takes the weights of --onnx itself (built as its metadata says)",
+    )
     a.add_argument("--pair", required=True, help="a directory with frame1.png and frame2.png (e.g. from minnav gen-data)")
     a.add_argument("--out", required=True, help="fixture directory to write")
     a.add_argument("--onnx", help="check this ONNX file against the checkpoint on the fixture's input first")
     a.add_argument("--tolerance", type=float, default=1e-4, help="max |torch - ORT| accepted with --onnx")
     args = a.parse_args(argv)
     torch.set_num_threads(1)
-    wrapper, ck = load(args.checkpoint)
+    if args.from_onnx == bool(args.checkpoint):
+        sys.exit("error: give either --checkpoint CK or --from-onnx (with --onnx MODEL)")
+    if args.from_onnx and not args.onnx:
+        sys.exit("error: --from-onnx takes the weights of --onnx MODEL: give the model")
+    wrapper, ck = load_onnx(args.onnx) if args.from_onnx else load(args.checkpoint)
     try:
         f1 = read_frame(os.path.join(args.pair, "frame1.png"))[:, :, 0]
         f2 = read_frame(os.path.join(args.pair, "frame2.png"))[:, :, 0]
@@ -88,7 +130,7 @@ def main(argv=None):
         write_flo(moving, np.stack([1.0 / (1.0 + np.exp(-out[4])), out[4]], axis=-1))
     elif os.path.exists(moving):
         os.remove(moving)  # a fixture of a model without the head has none
-    print(f"wrote {args.out}: {ww}x{hh} pair from {args.pair}, checkpoint step {ck['step']} ({ck['variant']})")
+    print(f"wrote {args.out}: {ww}x{hh} pair from {args.pair}, {'weights of ' + args.onnx if args.from_onnx else 'checkpoint'} step {ck['step']} ({ck['variant']})")
 
 
 if __name__ == "__main__":

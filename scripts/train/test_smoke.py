@@ -608,6 +608,12 @@ class TrainAndExport(unittest.TestCase):
         export.main(["--random", "half", "--out", other])
         with self.assertRaises(SystemExit):
             fixture.main(["--checkpoint", ck, "--pair", os.path.join(self.data, "00000"), "--onnx", other, "--out", fx])
+        # the export's own weights in PyTorch give the checkpoint's fixture
+        fx2 = os.path.join(self.tmp, "fixture-from-onnx")
+        fixture.main(["--from-onnx", "--pair", os.path.join(self.data, "00000"), "--onnx", out, "--out", fx2])
+        self.assertEqual(data.read_flo(os.path.join(fx2, "flow.flo")).tolist(), flow.tolist())
+        with self.assertRaises(SystemExit):
+            fixture.main(["--from-onnx", "--pair", os.path.join(self.data, "00000"), "--out", fx2])
 
 
 if __name__ == "__main__":

@@ -94,7 +94,8 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
             (goal, fence)
         })
     };
-    let intr = Intrinsics::from_hfov(cfg.sim.render_width_px, cfg.sim.render_height_px, cfg.camera.hfov_deg);
+    let sim = cfg.for_flow(opts.flow).sim;
+    let intr = Intrinsics::from_hfov(sim.render_width_px, sim.render_height_px, cfg.camera.hfov_deg);
     let telemetry = Arc::new(Mutex::new(None::<VehicleState>));
     let frames = Arc::new(Latest::new());
     let cam = {

@@ -45,6 +45,15 @@ impl Method {
         }
     }
 
+    /// The simulator keys this method flies with: `[sim]`'s, with `[sim.<flow>]`'s for MinNav
+    /// (the size the network's flow needs is not the one the true flow does).
+    pub fn sim_config(&self, cfg: &Config) -> crate::config::SimConfig {
+        match self {
+            Method::MinNav { flow, .. } => cfg.for_flow(*flow).sim,
+            Method::DepthBaseline => cfg.sim.clone(),
+        }
+    }
+
     /// Every method: the depth baseline, then MinNav with each flow estimator, with and
     /// without exploration.
     pub fn all() -> Vec<Method> {
@@ -190,7 +199,8 @@ pub fn run_recorded(
         min: Point3::new(-1.0, -c.width_m / 2.0 + r, -c.height_m + r),
         max: Point3::new(c.length_m - r, c.width_m / 2.0 - r, -r),
     };
-    let intr = Intrinsics::from_hfov(cfg.sim.render_width_px, cfg.sim.render_height_px, cfg.camera.hfov_deg);
+    let sim = method.sim_config(cfg);
+    let intr = Intrinsics::from_hfov(sim.render_width_px, sim.render_height_px, cfg.camera.hfov_deg);
     let renderer = Renderer::new(intr);
     let mut estimator: Option<Box<dyn FlowEstimator>> = None;
     let mut pilot = match method {
