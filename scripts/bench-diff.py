@@ -7,19 +7,15 @@ Per method in both: successes before and after, flights that are the same (outco
 dodges and flight time to 0.01 s), and each seed whose outcome changed.
 """
 import collections
-import json
+import os
 import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_report import load  # noqa: E402
 
 
 def runs(path):
-    try:
-        with open(path) as f:
-            report = json.load(f)
-    except (OSError, json.JSONDecodeError) as e:
-        sys.exit(f"{path}: {e} (give two files written by `minnav bench --json`)")
-    if "runs" not in report:
-        sys.exit(f"{path}: no `runs`: not a `minnav bench --json` report")
-    return {(r["method"], r["scenario"]): r for r in report["runs"]}
+    return {(r["method"], r["scenario"]): r for r in load(path)["runs"]}
 
 
 def outcome(r):

@@ -1307,6 +1307,14 @@ mod tests {
             }
         );
         assert!(c.fly.camera_source.contains("appsink"));
+        // Everything else is the shipped default's: a key that changes there changes here.
+        let mut d = Config::default_config();
+        (d.link, d.fly) = (c.link.clone(), c.fly.clone());
+        d.flow.onnx_execution_provider = c.flow.onnx_execution_provider.clone();
+        assert_eq!(
+            c, d,
+            "config/corgi210.toml differs from config/default.toml beyond [link], [fly] and flow.onnx_execution_provider"
+        );
     }
 
     #[test]
@@ -1513,6 +1521,7 @@ mod tests {
         shipped.detector.onnx = Some(DetectorOverride {
             ignore_leaving_view: Some(true),
             track_every_blob: Some(true),
+            min_moving_prob: Some(0.99),
             ..Default::default()
         });
         shipped.memory.onnx = Some(MemoryOverride {

@@ -42,8 +42,10 @@ enum Cmd {
         /// Scenario file (see `minnav scenario`).
         #[arg(long, conflicts_with = "seed")]
         scenario: Option<PathBuf>,
-        /// Flow estimator for MinNav.
-        #[arg(long, value_enum, default_value_t = FlowKind::Oracle)]
+        /// Flow estimator for MinNav: onnx, the shipped network (flow.onnx_model_path, through
+        /// ONNX Runtime: scripts/setup-debian.sh installs it); oracle, the renderer's exact flow;
+        /// dis or farneback, OpenCV's.
+        #[arg(long, value_enum, default_value_t = FlowKind::Onnx)]
         flow: FlowKind,
         /// Skip the exploratory move (the paper's ablation).
         #[arg(long)]
@@ -119,7 +121,7 @@ enum Cmd {
         seeds: String,
         /// Comma-separated methods: depth-baseline, minnav-oracle, minnav-oracle-no-explore,
         /// minnav-dis, minnav-dis-no-explore, minnav-farneback(-no-explore), minnav-onnx,
-        /// minnav-onnx-no-explore (the network, models/minnav_flow.onnx).
+        /// minnav-onnx-no-explore (the network, flow.onnx_model_path).
         #[arg(
             long,
             default_value = "depth-baseline,minnav-oracle,minnav-oracle-no-explore,minnav-dis,minnav-dis-no-explore"
