@@ -565,6 +565,13 @@ pub struct NavigatorConfig {
     /// forward (false, the value for configs written before the key: forward).
     #[serde(default)]
     pub retreat_when_cut: bool,
+    /// Frame depths an alignment measures nearer than this are remembered, and the depth of what
+    /// frames the free region is then taken as at most the last one remembered less the way
+    /// flown toward it since: a wall does not recede, and a hole that fills the view close to
+    /// its wall can read as far, which makes the next leg a blind step into the wall (0, the
+    /// value for configs written before the key: off, each alignment's own depth).
+    #[serde(default)]
+    pub frame_depth_memory_m: f64,
     /// Keys that differ with one flow source, `[navigator.onnx]` and so on (see
     /// [`Config::for_flow`]): the exploratory move makes the parallax that tells free space,
     /// and an estimator with more error needs more of it.
@@ -583,6 +590,7 @@ flow_source_keys! {
     NavigatorOverride for NavigatorConfig {
         explore_speed_x_m_s: f64,
         explore_speed_y_m_s: f64,
+        frame_depth_memory_m: f64,
     }
 }
 
@@ -1081,6 +1089,7 @@ impl Config {
                 let n = $n;
                 nonneg(concat!($p, ".explore_speed_x_m_s"), n.explore_speed_x_m_s)?;
                 nonneg(concat!($p, ".explore_speed_y_m_s"), n.explore_speed_y_m_s)?;
+                range(concat!($p, ".frame_depth_memory_m"), n.frame_depth_memory_m, 0.0, 20.0)?;
             }};
         }
         per_source!(navigator_keys, n, "navigator");

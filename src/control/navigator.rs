@@ -117,6 +117,9 @@ pub struct Navigator {
     kept: Option<FreeSpace>,
     /// Depth of what framed the free region the last alignment aimed at.
     frame_depth_m: Option<f64>,
+    /// The last near frame depth an alignment measured, where it was measured and the heading
+    /// it was measured along (`frame_depth_memory_m`).
+    near_frame: Option<(f64, Point3<f64>, Vector3<f64>)>,
     /// That free region on the frame's plane.
     hole: Option<Hole>,
     /// The last alignment was long: look again before forward (at most
@@ -146,6 +149,7 @@ impl Navigator {
             sign: [1.0, 1.0],
             kept: None,
             frame_depth_m: None,
+            near_frame: None,
             hole: None,
             recheck: false,
             rechecks: 0,
@@ -373,8 +377,14 @@ impl Navigator {
     /// move stops `memory_clearance_m` short of any remembered point on its way; a move cut short
     /// looks again before flying forward.
     fn align_phase(&mut self, now: f64, state: &VehicleState, memory: &PointMemory) -> Phase {
-        let c = &self.cfg;
         let kept = self.kept.take();
+        // Distance to what frames the free region: from its flow when the exploratory move gave
+        // scale, else from its apparent size (a gap of the reference width seen that large).
+        self.frame_depth_m = kept.as_ref().and_then(|f| f.boundary_depth_m);
+        if self.cfg.frame_depth_memory_m > 0.0 && kept.is_some() {
+            self.frame_depth_m = self.remembered_frame_depth(state);
+        }
+        let c = &self.cfg;
         let centre = kept.as_ref().map(|f| f.centre).unwrap_or(Vector2::zeros());
         tracing::debug!(
             t = now,
@@ -387,9 +397,6 @@ impl Navigator {
             depth = ?kept.as_ref().and_then(|f| f.boundary_depth_m),
             "align"
         );
-        // Distance to what frames the free region: from its flow when the exploratory move gave
-        // scale, else from its apparent size (a gap of the reference width seen that large).
-        self.frame_depth_m = kept.as_ref().and_then(|f| f.boundary_depth_m);
         // The free region on the frame's plane, seen from here (the exploratory move that
         // found it was small).
         self.hole = kept.as_ref().zip(self.frame_depth_m).map(|(f, d)| {
@@ -413,9 +420,9 @@ impl Navigator {
             }
         });
         let size = kept.as_ref().map_or(1.0, |f| (2.0 * f.inner_radius_norm).max(1e-3));
-        let distance = kept
-            .as_ref()
-            .and_then(|f| f.boundary_depth_m.filter(|_| c.align_scale_from_flow))
+        let distance = self
+            .frame_depth_m
+            .filter(|_| kept.is_some() && c.align_scale_from_flow)
             .unwrap_or(c.align_reference_width_m / size)
             .clamp(0.2, 4.0);
         let mut d = Vector3::new(0.0, c.align_gain_x * distance * centre.x, c.align_gain_y * distance * centre.y);
@@ -479,6 +486,29 @@ impl Navigator {
             target_ned: [target.x, target.y, target.z],
             yaw,
         }
+    }
+
+    /// `frame_depth_m` (this alignment's own) or the last near frame depth measured less the way
+    /// flown toward it since, whichever is nearer; the memory is renewed by a near measurement
+    /// and dropped once the vehicle is past the frame.
+    fn remembered_frame_depth(&mut self, state: &VehicleState) -> Option<f64> {
+        let measured = self.frame_depth_m;
+        let predicted = self.near_frame.map(|(d, p, h)| d - (state.position_ned_m - p).dot(&h));
+        if predicted.is_some_and(|d| d <= 0.0) {
+            self.near_frame = None;
+        }
+        let predicted = predicted.filter(|d| *d > 0.0);
+        let depth = match (measured, predicted) {
+            (Some(m), Some(p)) => Some(m.min(p)),
+            (m, p) => m.or(p),
+        };
+        if let Some(m) = measured.filter(|m| *m < self.cfg.frame_depth_memory_m) {
+            self.near_frame = Some((m, state.position_ned_m, heading_to_ned(&Vector3::x(), state.yaw())));
+        }
+        if depth != measured {
+            tracing::debug!(t = state.t, measured = ?measured, depth = ?depth, "frame depth from memory");
+        }
+        depth
     }
 
     /// How far the next forward move goes, from the depth of what framed the free region.
@@ -840,6 +870,53 @@ mod tests {
                 None => assert_eq!(ahead, (None, None), "depth {depth:?}"),
             }
         }
+    }
+
+    #[test]
+    fn with_frame_depth_memory_m_a_near_frame_read_as_far_after_a_leg_toward_it_is_still_near() {
+        let base = Config::default_config().navigator;
+        assert_eq!(base.frame_depth_memory_m, 0.0, "off by default");
+        // The first alignment measures the frame 1.4 m ahead; after 0.5 m forward the next one
+        // reads it as far (2.9 m). Returns both forward legs.
+        let legs = |memory_m: f64| {
+            let cfg = NavigatorConfig {
+                frame_depth_memory_m: memory_m,
+                ..base.clone()
+            };
+            let mut nav = Navigator::new(cfg, goal(), true, 0.0);
+            let mut s = state(0.0, 0.0);
+            let mut legs = vec![];
+            let mut t = 0.0;
+            while t < 20.0 && legs.len() < 2 {
+                s.t = t;
+                let mut f = free_at(t, 0.0, 0.0);
+                f.boundary_depth_m = Some(if legs.is_empty() { 1.4 } else { 2.9 });
+                nav.step(t, &s, Some(&f));
+                if let Phase::Forward { distance_m, .. } = nav.phase() {
+                    if (legs.is_empty() || s.position_ned_m.x > 0.25) && legs.len() < 2 && legs.last() != Some(&distance_m) {
+                        legs.push(distance_m);
+                    }
+                    // The leg flown: 0.5 m along the heading, then the vehicle stops.
+                    s.position_ned_m.x = 0.5;
+                }
+                t += 0.02;
+            }
+            legs
+        };
+        let pass = |d: f64| d + base.forward_pass_beyond_m;
+        let off = legs(0.0);
+        let on = legs(2.5);
+        assert_eq!(off.len(), 2, "{off:?}");
+        assert!(
+            (off[0] - pass(1.4)).abs() < 1e-9 && (on[0] - pass(1.4)).abs() < 1e-9,
+            "{off:?} {on:?}"
+        );
+        let step = base.forward_speed_m_s * base.forward_duration_s;
+        assert!((off[1] - step).abs() < 1e-9, "without the memory: a blind step, {off:?}");
+        assert!((on[1] - pass(0.9)).abs() < 1e-9, "with it: a pass at 1.4 - 0.5 m, {on:?}");
+        // Not remembered: a frame measured at or beyond the key's depth.
+        let far = legs(1.4);
+        assert!((far[1] - step).abs() < 1e-9, "{far:?}");
     }
 
     #[test]
