@@ -422,7 +422,7 @@ impl Navigator {
         let size = kept.as_ref().map_or(1.0, |f| (2.0 * f.inner_radius_norm).max(1e-3));
         let distance = self
             .frame_depth_m
-            .filter(|_| kept.is_some() && c.align_scale_from_flow)
+            .filter(|_| c.align_scale_from_flow)
             .unwrap_or(c.align_reference_width_m / size)
             .clamp(0.2, 4.0);
         let mut d = Vector3::new(0.0, c.align_gain_x * distance * centre.x, c.align_gain_y * distance * centre.y);
