@@ -338,6 +338,15 @@ pub struct DetectorConfig {
     /// `min_area_fraction` and its centroid stays on it.
     #[serde(default)]
     pub moving_grow_prob: f64,
+    /// With `min_moving_prob`, the blobs of pixels at least this likely count toward a run of
+    /// `consecutive_frames` too, and the run raises a threat once one of its frames' blobs
+    /// held a pixel at `min_moving_prob` (0, the value for configs written before the key:
+    /// every frame of a run sure). Hysteresis in time: a sure frame says that an object
+    /// moves, a less sure one next to it that it is there. The head's probabilities on a
+    /// thrown ball swing from frame to frame (over 0.99 in one pair, under it in the next),
+    /// so a run of sure frames breaks where one of sure and less sure frames does not.
+    #[serde(default)]
+    pub moving_run_prob: f64,
     /// A blob that continues a last frame's blob's run takes its unexplained image motion from
     /// the track of its centroid between the two frames (gyro rotation removed, then the part
     /// along the static epipolar direction), not from the mean of its flow (false, the value
@@ -415,6 +424,7 @@ flow_source_keys! {
         min_sigma_alone_px: f64,
         min_moving_prob: f64,
         moving_grow_prob: f64,
+        moving_run_prob: f64,
         velocity_from_track: bool,
     }
 }
@@ -1054,6 +1064,7 @@ impl Config {
                 range(concat!($p, ".min_sigma_alone_px"), d.min_sigma_alone_px, 0.0, 1000.0)?;
                 range(concat!($p, ".min_moving_prob"), d.min_moving_prob, 0.0, 1.0)?;
                 range(concat!($p, ".moving_grow_prob"), d.moving_grow_prob, 0.0, 1.0)?;
+                range(concat!($p, ".moving_run_prob"), d.moving_run_prob, 0.0, 1.0)?;
             }};
         }
         per_source!(detector_keys, d, "detector");
@@ -1475,6 +1486,7 @@ mod tests {
             "min_sigma_alone_px",
             "min_moving_prob",
             "moving_grow_prob",
+            "moving_run_prob",
             "velocity_from_track",
             "static_rejection_passing_only",
             "refit_",
@@ -1506,6 +1518,7 @@ mod tests {
         assert_eq!((o.detector.min_independent_sigmas, o.detector.max_turn_deg), (0.0, 0.0));
         assert_eq!(o.detector.min_sigma_alone_px, 0.0);
         assert_eq!((o.detector.min_moving_prob, o.detector.moving_grow_prob), (0.0, 0.0));
+        assert_eq!(o.detector.moving_run_prob, 0.0);
         assert!(!o.detector.velocity_from_track);
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));

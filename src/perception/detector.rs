@@ -49,6 +49,9 @@ pub struct Candidate {
     /// pixels than one motion of them does ([`static_rejection`]); None where the frames were
     /// not given or the blob has no textured pixel.
     pub static_rejection: Option<f64>,
+    /// Whether the blob passed every test. False only for the less sure blobs of
+    /// `moving_run_prob`, which make a run longer but raise no threat on their own.
+    pub sure: bool,
 }
 
 /// The flow at pixel `i` that the static scene cannot explain, pixels: gyro rotation removed,
@@ -491,6 +494,7 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
             mean_sigma_px: ss / nf,
             mean_independent_px: sm / nf,
             static_rejection: rejection,
+            sure: true,
         });
     });
     out.sort_by(|a, b| b.area_fraction.total_cmp(&a.area_fraction));
@@ -584,6 +588,11 @@ impl DynamicDetector {
         // The frames cost a motion search per blob: only where the key asks for them.
         let images = images.filter(|_| self.cfg.min_static_rejection > 0.0);
         let mut all = blobs_seen(flow, images, k, ego, &self.cfg);
+        let less_sure = self.less_sure_blobs(flow, images, k, ego, &all);
+        if !less_sure.is_empty() {
+            all.extend(less_sure);
+            all.sort_by(|a, b| b.area_fraction.total_cmp(&a.area_fraction));
+        }
         if !self.cfg.track_every_blob {
             all.truncate(1);
         }
@@ -591,6 +600,41 @@ impl DynamicDetector {
             tracing::debug!(t = flow.t, area = c.area_fraction, centre = ?c.centre, blobs = all.len(), "candidate");
         }
         self.update_tracked(all, flow.t, Some((k, ego)))
+    }
+
+    /// With `moving_run_prob`: the blobs of pixels at least that likely that hold none of this
+    /// frame's blobs at `min_moving_prob` (`sure`), marked not sure.
+    fn less_sure_blobs(
+        &self,
+        flow: &FlowField,
+        images: Option<(Gray, Gray)>,
+        k: &Intrinsics,
+        ego: &EgoMotion,
+        sure: &[Candidate],
+    ) -> Vec<Candidate> {
+        let c = &self.cfg;
+        let on = c.moving_run_prob > 0.0 && c.moving_run_prob < c.min_moving_prob && flow.moving.len() == flow.width * flow.height;
+        if !on {
+            return Vec::new();
+        }
+        let relaxed = DetectorConfig {
+            min_moving_prob: c.moving_run_prob,
+            moving_grow_prob: if c.moving_grow_prob > 0.0 {
+                c.moving_grow_prob.min(c.moving_run_prob)
+            } else {
+                0.0
+            },
+            ..c.clone()
+        };
+        let holds = |b: &Candidate, p: [f64; 2]| {
+            let [c0, r0, c1, r1] = b.bbox_px;
+            p[0] >= c0 as f64 && p[0] <= c1 as f64 && p[1] >= r0 as f64 && p[1] <= r1 as f64
+        };
+        blobs_seen(flow, images, k, ego, &relaxed)
+            .into_iter()
+            .filter(|b| !sure.iter().any(|s| holds(b, s.centre_px)))
+            .map(|b| Candidate { sure: false, ..b })
+            .collect()
     }
 
     /// Same, from one frame's candidates, largest first: each continues the longest run of the
@@ -603,16 +647,17 @@ impl DynamicDetector {
 
     fn update_tracked(&mut self, cands: Vec<Candidate>, t: f64, camera: Option<(&Intrinsics, &EgoMotion)>) -> Option<Threat> {
         // Each candidate's run and the last frame's blob it continues (the longest run).
-        let runs: Vec<(u32, Option<usize>)> = cands
+        // A run holds a sure frame or not (`moving_run_prob`).
+        let runs: Vec<(u32, Option<usize>, bool)> = cands
             .iter()
             .map(|c| {
                 let before = self.last.iter().enumerate().filter(|(_, p)| {
                     (p.centre - c.centre).norm() <= self.cfg.max_jump_norm
                         && turns_within(&p.velocity, &c.image_velocity, self.cfg.max_turn_deg)
                 });
-                match before.max_by_key(|(_, p)| p.run) {
-                    Some((i, p)) => (1 + p.run, Some(i)),
-                    None => (1, None),
+                match before.max_by_key(|(_, p)| (p.run, p.sure)) {
+                    Some((i, p)) => (1 + p.run, Some(i), c.sure || p.sure),
+                    None => (1, None, c.sure),
                 }
             })
             .collect();
@@ -624,8 +669,8 @@ impl DynamicDetector {
         let threat = cands
             .iter()
             .zip(&runs)
-            .find(|(_, (n, _))| *n >= self.cfg.consecutive_frames)
-            .map(|(c, (_, from))| Threat {
+            .find(|(_, (n, _, sure))| *sure && *n >= self.cfg.consecutive_frames)
+            .map(|(c, (_, from, _))| Threat {
                 t,
                 centre: c.centre,
                 image_velocity: velocity(c, *from),
@@ -635,11 +680,12 @@ impl DynamicDetector {
         self.last = cands
             .iter()
             .zip(&runs)
-            .map(|(c, (n, _))| Tracked {
+            .map(|(c, (n, _, sure))| Tracked {
                 centre: c.centre,
                 centre_px: c.centre_px,
                 velocity: c.image_velocity,
                 run: *n,
+                sure: *sure,
             })
             .collect();
         self.last_t = Some(t);
@@ -657,6 +703,8 @@ struct Tracked {
     velocity: Vector2<f64>,
     /// How many frames running it has been seen.
     run: u32,
+    /// Whether a frame of the run was sure ([`Candidate::sure`]).
+    sure: bool,
 }
 
 /// The unexplained image motion (normalised units per second) of a centroid that moved from
@@ -962,6 +1010,57 @@ mod tests {
         assert_eq!(blobs(&f, &k, &EGO, &d).len(), 1);
         d.moving_grow_prob = 0.0;
         assert!(blobs(&f, &k, &EGO, &d).is_empty(), "16 sure pixels are under 50");
+    }
+
+    #[test]
+    fn with_moving_run_prob_a_less_sure_blob_next_to_a_sure_one_makes_a_run_and_alone_none() {
+        // Frames of a 12 x 10 region of the head's probability `p` at column `c`; the flow is
+        // the scene's everywhere.
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let frame = |t: f64, regions: &[(usize, f32)]| {
+            let mut f = flow_with_blob(t, None);
+            f.moving = vec![0.02; f.width * f.height];
+            for &(c0, p) in regions {
+                for r in 30..40 {
+                    for c in c0..c0 + 12 {
+                        f.moving[r * f.width + c] = p;
+                    }
+                }
+            }
+            f
+        };
+        let mut cfg = Config::default_config().detector;
+        cfg.min_moving_prob = 0.99;
+        cfg.min_area_fraction = 50.0 / (160.0 * 120.0);
+        assert_eq!(cfg.moving_run_prob, 0.0, "off by default");
+        let run = |cfg: &DetectorConfig, frames: &[Vec<(usize, f32)>]| {
+            let mut d = DynamicDetector::new(cfg.clone());
+            frames
+                .iter()
+                .enumerate()
+                .map(|(i, r)| d.update(&frame(0.05 * i as f64, r), &k, &EGO))
+                .collect::<Vec<_>>()
+        };
+        let sure_then_less = [vec![(40, 0.995)], vec![(42, 0.95)]];
+        assert!(run(&cfg, &sure_then_less).iter().all(Option::is_none), "off: the run breaks");
+        let mut on = cfg.clone();
+        on.moving_run_prob = 0.9;
+        let got = run(&on, &sure_then_less);
+        assert!(got[0].is_none(), "one frame is not enough");
+        let th = got[1].as_ref().expect("the less sure blob continues the sure one's run");
+        assert_eq!(th.bbox_px, [42, 30, 54, 40]);
+        // A less sure frame before a sure one runs too.
+        let got = run(&on, &[vec![(40, 0.95)], vec![(42, 0.995)]]);
+        assert_eq!(got[1].as_ref().map(|t| t.bbox_px), Some([42, 30, 54, 40]));
+        // Less sure in every frame: no threat, however long the run.
+        let less = [vec![(40, 0.95)], vec![(42, 0.95)], vec![(44, 0.95)]];
+        assert!(run(&on, &less).iter().all(Option::is_none));
+        // Under the key's probability, or farther than max_jump_norm (0.3 is 27 px here): none.
+        assert!(run(&on, &[vec![(40, 0.995)], vec![(42, 0.8)]]).iter().all(Option::is_none));
+        assert!(run(&on, &[vec![(40, 0.995)], vec![(100, 0.95)]]).iter().all(Option::is_none));
+        // A sure blob with a less sure one beside it: the sure one continues, counted once.
+        let got = run(&on, &[vec![(40, 0.995)], vec![(42, 0.995), (60, 0.95)]]);
+        assert_eq!(got[1].as_ref().map(|t| t.bbox_px), Some([42, 30, 54, 40]));
     }
 
     #[test]
