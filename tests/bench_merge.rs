@@ -100,5 +100,43 @@ fn reports_flown_in_parts_merge_into_the_report_of_one_run() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("in two parts"));
     let out = merge(&[&merged, &b]);
     assert!(out.status.success(), "one part alone is a report of its seeds");
+    // scripts/bench-seeds.sh flies each seed as a part and joins them: the same flights.
+    let seeds = |out: &Path, seeds: &[&str]| {
+        Command::new(root.join("scripts/bench-seeds.sh"))
+            .arg(&cfg)
+            .arg("minnav-oracle")
+            .arg(out)
+            .args(seeds)
+            .env("MINNAV", BIN)
+            .env("JOBS", "2")
+            .output()
+            .expect("running scripts/bench-seeds.sh")
+    };
+    let parts = d.join("parts");
+    let out = seeds(&parts, &["0..2", "2"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let oracle = |v: serde_json::Value| -> Vec<serde_json::Value> {
+        v["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|r| r["method"] == "minnav-oracle")
+            .cloned()
+            .collect()
+    };
+    assert_eq!(oracle(flown(&parts.join("merged.json"))), oracle(flown(&whole)));
+    // Again: every seed has its part, so none is flown.
+    let out = seeds(&parts, &["0..3"]);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("3 seeds, 0 to fly"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Seeds that are not one range are flown and left as parts; a bad seed is refused.
+    std::fs::remove_file(parts.join("merged.json")).unwrap();
+    let out = seeds(&parts, &["0", "2"]);
+    assert!(out.status.success() && !parts.join("merged.json").exists());
+    let out = seeds(&parts, &["0..x"]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("bad seed '0..x'"));
     std::fs::remove_dir_all(&d).ok();
 }

@@ -597,7 +597,7 @@ impl DynamicDetector {
             all.truncate(1);
         }
         if let Some(c) = all.first() {
-            tracing::debug!(t = flow.t, area = c.area_fraction, centre = ?c.centre, blobs = all.len(), "candidate");
+            tracing::debug!(t = flow.t, area = c.area_fraction, centre = ?c.centre, sure = c.sure, blobs = all.len(), sure_blobs = all.iter().filter(|b| b.sure).count(), "candidate");
         }
         self.update_tracked(all, flow.t, Some((k, ego)))
     }
