@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Two `minnav bench --json` reports flight by flight.
 
-Usage: scripts/bench-diff.py BEFORE.json AFTER.json   (a git revision works too: git show REV:docs/bench.json > before.json)
+Usage: scripts/bench-diff.py BEFORE.json AFTER.json [AFTER.json ...]
+(a git revision works too: git show REV:docs/bench.json > before.json). Several AFTER reports
+are taken together, as the parts scripts/bench-seeds.sh leaves (a flight in two is refused).
 
 Per method in both: successes before and after, flights that are the same (outcome, motif,
 dodges and flight time to 0.01 s), and each seed whose outcome changed.
@@ -14,8 +16,15 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_report import load  # noqa: E402
 
 
-def runs(path):
-    return {(r["method"], r["scenario"]): r for r in load(path)["runs"]}
+def runs(*paths):
+    out = {}
+    for path in paths:
+        for r in load(path)["runs"]:
+            key = (r["method"], r["scenario"])
+            if key in out:
+                sys.exit(f"{path}: {key[0]} on {key[1]} is in another report too: give each flight once")
+            out[key] = r
+    return out
 
 
 def outcome(r):
@@ -24,9 +33,9 @@ def outcome(r):
 
 
 def main():
-    if len(sys.argv) != 3:
+    if len(sys.argv) < 3:
         sys.exit(__doc__)
-    before, after = runs(sys.argv[1]), runs(sys.argv[2])
+    before, after = runs(sys.argv[1]), runs(*sys.argv[2:])
     methods = sorted({m for m, _ in before} & {m for m, _ in after})
     if not methods:
         sys.exit("the two reports have no method in common")

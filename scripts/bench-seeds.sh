@@ -54,7 +54,7 @@ for s in "${seeds[@]}"; do
 done
 sorted=($(printf '%s\n' "${seeds[@]}" | sort -n -u))
 if [ $((sorted[-1] - sorted[0] + 1)) -ne ${#sorted[@]} ]; then
-    echo "the seeds are not one range: no merged.json; each seed's report is $out/sN.json (compare one with scripts/bench-diff.py)" >&2
+    echo "the seeds are not one range: no merged.json; each seed's report is $out/sN.json (compare them with another report: scripts/bench-diff.py BEFORE.json $out/s*.json)" >&2
     exit 0
 fi
 python3 "$root/scripts/bench-merge.py" "$out/merged.json" "${parts[@]}"

@@ -100,6 +100,23 @@ fn reports_flown_in_parts_merge_into_the_report_of_one_run() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("in two parts"));
     let out = merge(&[&merged, &b]);
     assert!(out.status.success(), "one part alone is a report of its seeds");
+    // scripts/bench-diff.py takes the parts together: the same flights as the whole.
+    let diff = |args: &[&Path]| {
+        Command::new("python3")
+            .arg(root.join("scripts/bench-diff.py"))
+            .args(args)
+            .output()
+            .expect("running python3")
+    };
+    let out = diff(&[&whole, &a, &b]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        said.contains("minnav-oracle: 3 flights in both") && said.contains("the same flight 3 of 3"),
+        "{said}"
+    );
+    let out = diff(&[&whole, &a, &a]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("give each flight once"));
     // scripts/bench-seeds.sh flies each seed as a part and joins them: the same flights.
     let seeds = |out: &Path, seeds: &[&str]| {
         Command::new(root.join("scripts/bench-seeds.sh"))
