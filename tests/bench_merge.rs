@@ -66,13 +66,14 @@ fn reports_flown_in_parts_merge_into_the_report_of_one_run() {
     bench(&cfg, "0..3", &whole);
     bench(&cfg, "0..2", &a);
     bench(&cfg, "2..3", &b);
-    let merge = |args: &[&Path]| {
+    let script = |name: &str, args: &[&Path]| {
         Command::new("python3")
-            .arg(root.join("scripts/bench-merge.py"))
+            .arg(root.join("scripts").join(name))
             .args(args)
             .output()
             .expect("running python3")
     };
+    let merge = |args: &[&Path]| script("bench-merge.py", args);
     let out = merge(&[&merged, &b, &a]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(flown(&merged), flown(&whole));
@@ -101,13 +102,7 @@ fn reports_flown_in_parts_merge_into_the_report_of_one_run() {
     let out = merge(&[&merged, &b]);
     assert!(out.status.success(), "one part alone is a report of its seeds");
     // scripts/bench-diff.py takes the parts together: the same flights as the whole.
-    let diff = |args: &[&Path]| {
-        Command::new("python3")
-            .arg(root.join("scripts/bench-diff.py"))
-            .args(args)
-            .output()
-            .expect("running python3")
-    };
+    let diff = |args: &[&Path]| script("bench-diff.py", args);
     let out = diff(&[&whole, &a, &b]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let said = String::from_utf8_lossy(&out.stdout);

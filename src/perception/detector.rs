@@ -377,6 +377,21 @@ pub fn static_rejection(
 /// [`static_rejection`] is at least that (it is none where no pixel of the blob is textured:
 /// those are left out).
 pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics, ego: &EgoMotion, cfg: &DetectorConfig) -> Vec<Candidate> {
+    blobs_at(flow, images, k, ego, cfg, &[(cfg.min_moving_prob, cfg.moving_grow_prob)])
+        .pop()
+        .unwrap_or_default()
+}
+
+/// [`blobs_seen`] once for each `(min_moving_prob, moving_grow_prob)` of `heads`, in order, the
+/// per-pixel work (rotation, unexplained flow, looming) done once for all.
+fn blobs_at(
+    flow: &FlowField,
+    images: Option<(Gray, Gray)>,
+    k: &Intrinsics,
+    ego: &EgoMotion,
+    cfg: &DetectorConfig,
+    heads: &[(f64, f64)],
+) -> Vec<Vec<Candidate>> {
     let (w, h) = (flow.width, flow.height);
     let images = images.filter(|(a, b)| [a, b].iter().all(|g| g.width == w && g.height == h && g.data.len() == w * h));
     // The smoothed frames the motion search needs, built once, at the first blob.
@@ -418,87 +433,91 @@ pub fn blobs_seen(flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics
     // With a motion head's probabilities and `min_moving_prob`, those replace the flow tests:
     // (sure, grow), a blob being the pixels at `grow` or more that hold one at `sure` or more
     // (`moving_grow_prob`, hysteresis; without it both are `min_moving_prob`).
-    let head = (cfg.min_moving_prob > 0.0 && flow.moving.len() == w * h).then(|| {
-        let sure = cfg.min_moving_prob as f32;
-        let grow = if cfg.moving_grow_prob > 0.0 {
-            sure.min(cfg.moving_grow_prob as f32)
-        } else {
-            sure
-        };
-        (sure, grow)
-    });
-    let hot: Vec<bool> = (0..w * h)
-        .map(|i| {
-            let (c, r) = (i % w, i / w);
-            let inside = c >= border && r >= border && c + border < w && r + border < h;
-            let stays = !cfg.ignore_leaving_view || {
-                let (x, y) = (c as f32 + 0.5 + flow.u[i], r as f32 + 0.5 + flow.v[i]);
-                let b = border as f32;
-                x >= b && y >= b && x < (w - border) as f32 && y < (h - border) as f32
-            };
-            if let Some((_, grow)) = head {
-                return inside && stays && flow.moving[i] >= grow;
-            }
-            let [a, b] = indep[i];
-            let sigma = flow.sigma(i);
-            let uncertain = sigma > cfg.min_sigma_px as f32;
-            let joins = near_loom.as_ref().is_some_and(|n| n[i]);
-            let d2 = d[i][0] * d[i][0] + d[i][1] * d[i][1];
-            let m2 = (flow.u[i] * flow.u[i] + flow.v[i] * flow.v[i]) as f64;
-            let allowed2 = thresh2.max(rel2 * d2).max(measured_rel2 * m2);
-            let alone = cfg.min_sigma_alone_px > 0.0 && sigma > cfg.min_sigma_alone_px as f32;
-            inside && stays && (loom[i] || alone || (uncertain && (joins || a * a + b * b > allowed2)))
+    let head_of = |prob: f64, grow: f64| {
+        (prob > 0.0 && flow.moving.len() == w * h).then(|| {
+            let sure = prob as f32;
+            let grow = if grow > 0.0 { sure.min(grow as f32) } else { sure };
+            (sure, grow)
         })
-        .collect();
-    let mut out = Vec::new();
+    };
     let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
-    // 8-neighbours: the uncertain rim of a small moving object is a thin ring.
-    for_each_region(&hot, w, h, |region| {
-        let (mut n, mut sx, mut sy, mut su, mut sv, mut sm) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let (mut fu, mut fv, mut ss) = (0.0, 0.0, 0.0);
-        let mut bb = [usize::MAX, usize::MAX, 0, 0];
-        for &i in region {
-            let (c, r) = (i % w, i / w);
-            n += 1;
-            sx += c as f64 + 0.5;
-            sy += r as f64 + 0.5;
-            su += indep[i][0];
-            sv += indep[i][1];
-            sm += indep[i][0].hypot(indep[i][1]);
-            fu += flow.u[i] as f64;
-            fv += flow.v[i] as f64;
-            ss += flow.sigma(i) as f64;
-            bb = [bb[0].min(c), bb[1].min(r), bb[2].max(c + 1), bb[3].max(r + 1)];
-        }
-        if n < min_px || sm < cfg.min_independent_sigmas * ss {
-            return;
-        }
-        if head.is_some_and(|(sure, grow)| sure > grow && !region.iter().any(|&i| flow.moving[i] >= sure)) {
-            return;
-        }
-        let rejection = images
-            .and_then(|(a, b)| searched.get_or_init(|| Images::new(a, b)).as_ref())
-            .and_then(|im| static_rejection(im, flow, &d, k, &tr, nearest, region));
-        if cfg.min_static_rejection > 0.0 && images.is_some() && rejection.is_none_or(|r| r < cfg.min_static_rejection) {
-            return;
-        }
-        let nf = n as f64;
-        out.push(Candidate {
-            centre: k.normalise(sx / nf, sy / nf),
-            image_velocity: Vector2::new(su / nf / k.fx / flow.dt_s, sv / nf / k.fy / flow.dt_s),
-            area_fraction: nf / (w * h) as f64,
-            bbox_px: bb,
-            centre_px: [sx / nf, sy / nf],
-            flow_px: [fu / nf, fv / nf],
-            coherence: (su.hypot(sv) / sm.max(1e-12)).min(1.0),
-            mean_sigma_px: ss / nf,
-            mean_independent_px: sm / nf,
-            static_rejection: rejection,
-            sure: true,
-        });
-    });
-    out.sort_by(|a, b| b.area_fraction.total_cmp(&a.area_fraction));
-    out
+    heads
+        .iter()
+        .map(|&(prob, grow)| {
+            let head = head_of(prob, grow);
+            let hot: Vec<bool> = (0..w * h)
+                .map(|i| {
+                    let (c, r) = (i % w, i / w);
+                    let inside = c >= border && r >= border && c + border < w && r + border < h;
+                    let stays = !cfg.ignore_leaving_view || {
+                        let (x, y) = (c as f32 + 0.5 + flow.u[i], r as f32 + 0.5 + flow.v[i]);
+                        let b = border as f32;
+                        x >= b && y >= b && x < (w - border) as f32 && y < (h - border) as f32
+                    };
+                    if let Some((_, grow)) = head {
+                        return inside && stays && flow.moving[i] >= grow;
+                    }
+                    let [a, b] = indep[i];
+                    let sigma = flow.sigma(i);
+                    let uncertain = sigma > cfg.min_sigma_px as f32;
+                    let joins = near_loom.as_ref().is_some_and(|n| n[i]);
+                    let d2 = d[i][0] * d[i][0] + d[i][1] * d[i][1];
+                    let m2 = (flow.u[i] * flow.u[i] + flow.v[i] * flow.v[i]) as f64;
+                    let allowed2 = thresh2.max(rel2 * d2).max(measured_rel2 * m2);
+                    let alone = cfg.min_sigma_alone_px > 0.0 && sigma > cfg.min_sigma_alone_px as f32;
+                    inside && stays && (loom[i] || alone || (uncertain && (joins || a * a + b * b > allowed2)))
+                })
+                .collect();
+            let mut out = Vec::new();
+            // 8-neighbours: the uncertain rim of a small moving object is a thin ring.
+            for_each_region(&hot, w, h, |region| {
+                let (mut n, mut sx, mut sy, mut su, mut sv, mut sm) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
+                let (mut fu, mut fv, mut ss) = (0.0, 0.0, 0.0);
+                let mut bb = [usize::MAX, usize::MAX, 0, 0];
+                for &i in region {
+                    let (c, r) = (i % w, i / w);
+                    n += 1;
+                    sx += c as f64 + 0.5;
+                    sy += r as f64 + 0.5;
+                    su += indep[i][0];
+                    sv += indep[i][1];
+                    sm += indep[i][0].hypot(indep[i][1]);
+                    fu += flow.u[i] as f64;
+                    fv += flow.v[i] as f64;
+                    ss += flow.sigma(i) as f64;
+                    bb = [bb[0].min(c), bb[1].min(r), bb[2].max(c + 1), bb[3].max(r + 1)];
+                }
+                if n < min_px || sm < cfg.min_independent_sigmas * ss {
+                    return;
+                }
+                if head.is_some_and(|(sure, grow)| sure > grow && !region.iter().any(|&i| flow.moving[i] >= sure)) {
+                    return;
+                }
+                let rejection = images
+                    .and_then(|(a, b)| searched.get_or_init(|| Images::new(a, b)).as_ref())
+                    .and_then(|im| static_rejection(im, flow, &d, k, &tr, nearest, region));
+                if cfg.min_static_rejection > 0.0 && images.is_some() && rejection.is_none_or(|r| r < cfg.min_static_rejection) {
+                    return;
+                }
+                let nf = n as f64;
+                out.push(Candidate {
+                    centre: k.normalise(sx / nf, sy / nf),
+                    image_velocity: Vector2::new(su / nf / k.fx / flow.dt_s, sv / nf / k.fy / flow.dt_s),
+                    area_fraction: nf / (w * h) as f64,
+                    bbox_px: bb,
+                    centre_px: [sx / nf, sy / nf],
+                    flow_px: [fu / nf, fv / nf],
+                    coherence: (su.hypot(sv) / sm.max(1e-12)).min(1.0),
+                    mean_sigma_px: ss / nf,
+                    mean_independent_px: sm / nf,
+                    static_rejection: rejection,
+                    sure: true,
+                });
+            });
+            out.sort_by(|a, b| b.area_fraction.total_cmp(&a.area_fraction));
+            out
+        })
+        .collect()
 }
 
 /// Calls `visit` with the pixel indices of each 8-connected region of `mask` (`w` x `h`, row
@@ -587,12 +606,7 @@ impl DynamicDetector {
     pub fn update_seen(&mut self, flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics, ego: &EgoMotion) -> Option<Threat> {
         // The frames cost a motion search per blob: only where the key asks for them.
         let images = images.filter(|_| self.cfg.min_static_rejection > 0.0);
-        let mut all = blobs_seen(flow, images, k, ego, &self.cfg);
-        let less_sure = self.less_sure_blobs(flow, images, k, ego, &all);
-        if !less_sure.is_empty() {
-            all.extend(less_sure);
-            all.sort_by(|a, b| b.area_fraction.total_cmp(&a.area_fraction));
-        }
+        let mut all = self.sure_and_less_sure_blobs(flow, images, k, ego);
         if !self.cfg.track_every_blob {
             all.truncate(1);
         }
@@ -602,39 +616,31 @@ impl DynamicDetector {
         self.update_tracked(all, flow.t, Some((k, ego)))
     }
 
-    /// With `moving_run_prob`: the blobs of pixels at least that likely that hold none of this
-    /// frame's blobs at `min_moving_prob` (`sure`), marked not sure.
-    fn less_sure_blobs(
-        &self,
-        flow: &FlowField,
-        images: Option<(Gray, Gray)>,
-        k: &Intrinsics,
-        ego: &EgoMotion,
-        sure: &[Candidate],
-    ) -> Vec<Candidate> {
+    /// [`blobs_seen`]'s blobs and, with `moving_run_prob`, the blobs of pixels at least that
+    /// likely that hold none of those (marked not sure), largest first.
+    fn sure_and_less_sure_blobs(&self, flow: &FlowField, images: Option<(Gray, Gray)>, k: &Intrinsics, ego: &EgoMotion) -> Vec<Candidate> {
         let c = &self.cfg;
         let on = c.moving_run_prob > 0.0 && c.moving_run_prob < c.min_moving_prob && flow.moving.len() == flow.width * flow.height;
         if !on {
-            return Vec::new();
+            return blobs_seen(flow, images, k, ego, c);
         }
-        let relaxed = DetectorConfig {
-            min_moving_prob: c.moving_run_prob,
-            moving_grow_prob: if c.moving_grow_prob > 0.0 {
-                c.moving_grow_prob.min(c.moving_run_prob)
-            } else {
-                0.0
-            },
-            ..c.clone()
-        };
+        let heads = [(c.min_moving_prob, c.moving_grow_prob), (c.moving_run_prob, c.moving_grow_prob)];
+        let mut lists = blobs_at(flow, images, k, ego, c, &heads).into_iter();
+        let (mut sure, relaxed) = (lists.next().unwrap_or_default(), lists.next().unwrap_or_default());
         let holds = |b: &Candidate, p: [f64; 2]| {
             let [c0, r0, c1, r1] = b.bbox_px;
             p[0] >= c0 as f64 && p[0] <= c1 as f64 && p[1] >= r0 as f64 && p[1] <= r1 as f64
         };
-        blobs_seen(flow, images, k, ego, &relaxed)
+        let less_sure: Vec<Candidate> = relaxed
             .into_iter()
             .filter(|b| !sure.iter().any(|s| holds(b, s.centre_px)))
             .map(|b| Candidate { sure: false, ..b })
-            .collect()
+            .collect();
+        if !less_sure.is_empty() {
+            sure.extend(less_sure);
+            sure.sort_by(|a, b| b.area_fraction.total_cmp(&a.area_fraction));
+        }
+        sure
     }
 
     /// Same, from one frame's candidates, largest first: each continues the longest run of the
