@@ -650,6 +650,13 @@ pub struct DodgeConfig {
     /// the key: the disc).
     #[serde(default)]
     pub rim_outline: bool,
+    /// A thrown object falls: it arrives along its line of sight, with this much downward
+    /// speed per unit of its closing speed. With it (> 0) the dodge takes the side (the
+    /// preferred image direction or its reverse) whose first push goes more across that
+    /// arrival, in place of the side away from where the object is seen (0, the value for
+    /// configs written before the key: off).
+    #[serde(default)]
+    pub arrival_fall_ratio: f64,
     /// Keys that differ with one flow source, `[dodge.onnx]` and so on (see
     /// [`Config::for_flow`]): backing off gives an object seen early longer to pass, and
     /// takes the vehicle along the path of one seen late.
@@ -668,6 +675,7 @@ flow_source_keys! {
     DodgeOverride for DodgeConfig {
         backward_share: f64,
         backward_every_s: f64,
+        arrival_fall_ratio: f64,
     }
 }
 
@@ -1148,6 +1156,7 @@ impl Config {
                 let g = $g;
                 range(concat!($p, ".backward_share"), g.backward_share, 0.0, 2.0)?;
                 nonneg(concat!($p, ".backward_every_s"), g.backward_every_s)?;
+                range(concat!($p, ".arrival_fall_ratio"), g.arrival_fall_ratio, 0.0, 5.0)?;
             }};
         }
         per_source!(dodge_keys, dg, "dodge");
@@ -1451,6 +1460,8 @@ mod tests {
         assert!(e.contains("navigator.dis.explore_speed_y_m_s"), "{e}");
         let e = with("[dodge.onnx]\nbackward_share = 3.0").unwrap_err().to_string();
         assert!(e.contains("dodge.onnx.backward_share"), "{e}");
+        let e = with("[dodge.onnx]\narrival_fall_ratio = -0.5").unwrap_err().to_string();
+        assert!(e.contains("dodge.onnx.arrival_fall_ratio"), "{e}");
         let e = with("[dodge.onnx]\naccel_m_s2 = 2.0").unwrap_err().to_string();
         assert!(e.contains("accel_m_s2"), "{e}");
     }
@@ -1494,6 +1505,7 @@ mod tests {
             "forward_max_m",
             "rim_radii",
             "rim_outline",
+            "arrival_fall_ratio",
             "accumulate_frames",
             "baseline_frames",
             "oracle_for",
@@ -1522,6 +1534,7 @@ mod tests {
         assert!(!o.detector.velocity_from_track);
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));
+        assert_eq!(o.dodge.arrival_fall_ratio, 0.0);
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);
         assert_eq!(o.flow.refit_search_px, 8.0);
         assert_eq!(o.free_space.baseline_frames, 1);

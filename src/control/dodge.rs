@@ -30,6 +30,16 @@ pub fn image_direction(centre: &Vector2<f64>, motion: &Vector2<f64>) -> Vector2<
     }
 }
 
+/// Unit direction (local NED) in which an object seen along `ray_ned` (from the camera toward
+/// it) arrives at the vehicle: along the line of sight toward the camera, falling
+/// `fall_ratio` times its closing speed. An object thrown at where the vehicle will be closes
+/// along its line of sight, as seen from the moving vehicle, and gravity bends its path down:
+/// one thrown to arrive in 0.6 s at 4 m/s falls at 0.5 * 9.81 * 0.6 = 2.9 m/s more than it
+/// rose, so 0.7 times its closing speed.
+pub fn arrival_direction(ray_ned: &Vector3<f64>, fall_ratio: f64) -> Vector3<f64> {
+    (-ray_ned.normalize() + Vector3::new(0.0, 0.0, fall_ratio)).normalize()
+}
+
 /// Whether `direction` (local NED) has a part against the vehicle's heading.
 fn backs_off(direction: &Vector3<f64>, state: &VehicleState) -> bool {
     direction.dot(&heading_to_ned(&Vector3::x(), state.yaw())) < -1e-3
@@ -67,6 +77,8 @@ pub struct Surroundings<'a> {
     pub memory: Option<&'a PointMemory>,
     /// Passing a near frame (a hole in a wall): how far ahead its plane is.
     pub frame_ahead_m: Option<f64>,
+    /// Where the threat is seen, normalised image coordinates (x/z, y/z), if known.
+    pub seen_at: Option<Vector2<f64>>,
 }
 
 impl<'a> Surroundings<'a> {
@@ -77,6 +89,7 @@ impl<'a> Surroundings<'a> {
             blocked: None,
             memory: None,
             frame_ahead_m: None,
+            seen_at: None,
         }
     }
 
@@ -96,6 +109,13 @@ impl<'a> Surroundings<'a> {
 
     pub fn with_frame_ahead(self, frame_ahead_m: Option<f64>) -> Self {
         Self { frame_ahead_m, ..self }
+    }
+
+    pub fn with_seen_at(self, seen_at: Vector2<f64>) -> Self {
+        Self {
+            seen_at: Some(seen_at),
+            ..self
+        }
     }
 }
 
@@ -136,6 +156,7 @@ impl DodgePlanner {
             blocked,
             memory,
             frame_ahead_m,
+            seen_at,
         } = *around;
         let ahead = heading_to_ned(&Vector3::x(), state.yaw());
         if frame_ahead_m.is_some_and(|f| f.abs() <= self.cfg.frame_zone_m) {
@@ -143,6 +164,42 @@ impl DodgePlanner {
             return -ahead;
         }
         let rot = state.pose().rot_world_from_camera();
+        // A braking vehicle pitches up and its camera's plane leans back: no part of a
+        // direction comes from that lean. Each direction is offered twice: first backing off
+        // (its part along the heading dropped, `backward_share` of its sideways part added
+        // backward), then without any backward part. A thrower aims where the vehicle would be
+        // had it kept its velocity, and backing off gives the object longer to pass; the way
+        // back is the way the vehicle came, and the remembered points below veto it where
+        // something is near (a gap wall just passed).
+        let unit_or = |w: Vector3<f64>, v: Vector3<f64>| if w.norm() > 1e-6 { w.normalize() } else { v };
+        let forward_only = |v: Vector3<f64>| unit_or(v - ahead * v.dot(&ahead).min(0.0), v);
+        let backing = |v: Vector3<f64>| {
+            let side = v - ahead * v.dot(&ahead);
+            unit_or(side - ahead * (self.cfg.backward_share * side.norm()), v)
+        };
+        // Backing off once more so soon would take the vehicle farther back than it has just
+        // come (and than the memory reaches).
+        let may_back = self.cfg.backward_share > 0.0 && self.last_backing.is_none_or(|t| state.t - t >= self.cfg.backward_every_s);
+        // Where the object is seen and the key is on: of the preferred direction and its
+        // reverse, the one whose first push (backing off if it may) goes more across the
+        // object's arrival. Away from an object on a collision course, off its line of sight,
+        // is along its path; its image motion is mostly its rise and fall.
+        let dir_img = match seen_at.filter(|_| self.cfg.arrival_fall_ratio > 0.0) {
+            Some(c) => {
+                let w = arrival_direction(&(rot * Vector3::new(c.x, c.y, 1.0)), self.cfg.arrival_fall_ratio);
+                let across = |d: Vector2<f64>| {
+                    let v = rot * Vector3::new(d.x, d.y, 0.0);
+                    let a = self.push_accel(&if may_back { backing(v) } else { forward_only(v) });
+                    (a - w * a.dot(&w)).norm()
+                };
+                if across(-dir_img) > across(dir_img) {
+                    -dir_img
+                } else {
+                    dir_img
+                }
+            }
+            None => dir_img,
+        };
         // Rotations of the preferred direction, the side that moves against the obstacle's
         // motion (toward where it came from) before the side that moves with it.
         let turn = |deg: f64| {
@@ -164,19 +221,6 @@ impl DodgePlanner {
                 }
             })
             .collect();
-        // A braking vehicle pitches up and its camera's plane leans back: no part of a
-        // direction comes from that lean. Each direction is offered twice: first backing off
-        // (its part along the heading dropped, `backward_share` of its sideways part added
-        // backward), then without any backward part. A thrower aims where the vehicle would be
-        // had it kept its velocity, and backing off gives the object longer to pass; the way
-        // back is the way the vehicle came, and the remembered points below veto it where
-        // something is near (a gap wall just passed).
-        let unit_or = |w: Vector3<f64>, v: Vector3<f64>| if w.norm() > 1e-6 { w.normalize() } else { v };
-        let forward_only = |v: Vector3<f64>| unit_or(v - ahead * v.dot(&ahead).min(0.0), v);
-        let backing = |v: Vector3<f64>| {
-            let side = v - ahead * v.dot(&ahead);
-            unit_or(side - ahead * (self.cfg.backward_share * side.norm()), v)
-        };
         let in_camera: Vec<Vector3<f64>> = dirs.iter().map(|d| rot * Vector3::new(d.x, d.y, 0.0)).collect();
         // Directions whose part of the image is full of near (static) things come last.
         let sector_open: Vec<bool> = dirs
@@ -185,10 +229,7 @@ impl DodgePlanner {
             .collect();
         let mut candidates: Vec<Vector3<f64>> = Vec::with_capacity(2 * dirs.len());
         let mut open: Vec<bool> = Vec::with_capacity(2 * dirs.len());
-        // Backing off once more so soon would take the vehicle farther back than it has just
-        // come (and than the memory reaches).
-        let may_back = self.last_backing.is_none_or(|t| state.t - t >= self.cfg.backward_every_s);
-        if self.cfg.backward_share > 0.0 && may_back {
+        if may_back {
             candidates.extend(in_camera.iter().map(|v| backing(*v)));
             open.extend(&sector_open);
         }
@@ -358,7 +399,7 @@ impl DodgePlanner {
             image_direction(&threat.centre, &threat.image_velocity),
             &threat.image_velocity,
             state,
-            around,
+            &around.with_seen_at(threat.centre),
         );
         self.start_ned(now, d, state);
     }
@@ -432,6 +473,40 @@ mod tests {
         // Obstacle moving down on the left: move right.
         let d = image_direction(&Vector2::new(-0.2, 0.0), &Vector2::new(0.0, 1.0));
         assert!(d.x > 0.99);
+    }
+
+    #[test]
+    fn with_an_arrival_fall_ratio_a_dodge_goes_across_a_thrown_objects_arrival() {
+        // An object seen ahead and to the left, its image motion upward (a throw's rise): the
+        // side away from it is right, and backing off right runs along its path, which comes
+        // from ahead-left.
+        let (state, fence) = hovering_north_in_open_space();
+        let seen = Vector2::new(-0.4, 0.0);
+        let motion = Vector2::new(0.0, -1.0);
+        let around = Surroundings::new(&fence).with_seen_at(seen);
+        let ray = state.pose().rot_world_from_camera() * Vector3::new(seen.x, seen.y, 1.0);
+        let w = arrival_direction(&ray, 0.7);
+        // It arrives from ahead-left (north-west), toward the vehicle (south-east), falling.
+        assert!(w.x < 0.0 && w.y > 0.0 && w.z > 0.0, "{w:?}");
+        let cfg = crate::config::Config::default_config().dodge;
+        let off = DodgePlanner::new(DodgeConfig {
+            arrival_fall_ratio: 0.0,
+            ..cfg.clone()
+        });
+        let before = off.plan_ned(image_direction(&seen, &motion), &motion, &state, &around);
+        assert!(before.y > 0.5 && before.x < -0.5, "away and back: {before:?}");
+        assert!(before.dot(&w) > 0.5, "mostly along the arrival: {before:?}");
+        let on = DodgePlanner::new(DodgeConfig {
+            arrival_fall_ratio: 0.7,
+            ..cfg
+        });
+        let after = on.plan_ned(image_direction(&seen, &motion), &motion, &state, &around);
+        // Backing off to the object's side instead: more across its arrival.
+        assert!(after.y < -0.5 && after.x < -0.5, "toward its side and back: {after:?}");
+        assert!(after.dot(&w) < 0.4, "more across the arrival: {after:?}");
+        // Unknown where the object is seen: as without the key.
+        let unseen = on.plan_ned(image_direction(&seen, &motion), &motion, &state, &Surroundings::new(&fence));
+        assert!((unseen - before).norm() < 1e-9, "{unseen:?}");
     }
 
     #[test]

@@ -314,6 +314,7 @@ impl Pilot {
                     blocked: self.blocked_sectors.as_ref(),
                     memory: Some(&self.memory),
                     frame_ahead_m,
+                    seen_at: None,
                 };
                 self.dodge.on_threat(now, th, state, &around);
                 dodged = self.dodge.count > before;
