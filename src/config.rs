@@ -347,6 +347,11 @@ pub struct DetectorConfig {
     /// so a run of sure frames breaks where one of sure and less sure frames does not.
     #[serde(default)]
     pub moving_run_prob: f64,
+    /// With `moving_run_prob`, a run that holds a less sure frame raises a threat only after
+    /// this many frames more than `consecutive_frames`; a run of sure frames alone needs no
+    /// more (0, the value for configs written before the key).
+    #[serde(default)]
+    pub moving_run_extra_frames: u32,
     /// A blob that continues a last frame's blob's run takes its unexplained image motion from
     /// the track of its centroid between the two frames (gyro rotation removed, then the part
     /// along the static epipolar direction), not from the mean of its flow (false, the value
@@ -425,6 +430,7 @@ flow_source_keys! {
         min_moving_prob: f64,
         moving_grow_prob: f64,
         moving_run_prob: f64,
+        moving_run_extra_frames: u32,
         velocity_from_track: bool,
     }
 }
@@ -1073,6 +1079,12 @@ impl Config {
                 range(concat!($p, ".min_moving_prob"), d.min_moving_prob, 0.0, 1.0)?;
                 range(concat!($p, ".moving_grow_prob"), d.moving_grow_prob, 0.0, 1.0)?;
                 range(concat!($p, ".moving_run_prob"), d.moving_run_prob, 0.0, 1.0)?;
+                range(
+                    concat!($p, ".moving_run_extra_frames"),
+                    f64::from(d.moving_run_extra_frames),
+                    0.0,
+                    10.0,
+                )?;
             }};
         }
         per_source!(detector_keys, d, "detector");
@@ -1498,6 +1510,7 @@ mod tests {
             "min_moving_prob",
             "moving_grow_prob",
             "moving_run_prob",
+            "moving_run_extra_frames",
             "velocity_from_track",
             "static_rejection_passing_only",
             "refit_",
@@ -1530,7 +1543,7 @@ mod tests {
         assert_eq!((o.detector.min_independent_sigmas, o.detector.max_turn_deg), (0.0, 0.0));
         assert_eq!(o.detector.min_sigma_alone_px, 0.0);
         assert_eq!((o.detector.min_moving_prob, o.detector.moving_grow_prob), (0.0, 0.0));
-        assert_eq!(o.detector.moving_run_prob, 0.0);
+        assert_eq!((o.detector.moving_run_prob, o.detector.moving_run_extra_frames), (0.0, 0));
         assert!(!o.detector.velocity_from_track);
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));

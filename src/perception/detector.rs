@@ -653,8 +653,8 @@ impl DynamicDetector {
 
     fn update_tracked(&mut self, cands: Vec<Candidate>, t: f64, camera: Option<(&Intrinsics, &EgoMotion)>) -> Option<Threat> {
         // Each candidate's run and the last frame's blob it continues (the longest run).
-        // A run holds a sure frame or not (`moving_run_prob`).
-        let runs: Vec<(u32, Option<usize>, bool)> = cands
+        // A run holds a sure frame or not, and a less sure one or not (`moving_run_prob`).
+        let runs: Vec<(u32, Option<usize>, bool, bool)> = cands
             .iter()
             .map(|c| {
                 let before = self.last.iter().enumerate().filter(|(_, p)| {
@@ -662,11 +662,12 @@ impl DynamicDetector {
                         && turns_within(&p.velocity, &c.image_velocity, self.cfg.max_turn_deg)
                 });
                 match before.max_by_key(|(_, p)| (p.run, p.sure)) {
-                    Some((i, p)) => (1 + p.run, Some(i), c.sure || p.sure),
-                    None => (1, None, c.sure),
+                    Some((i, p)) => (1 + p.run, Some(i), c.sure || p.sure, !c.sure || p.less_sure),
+                    None => (1, None, c.sure, !c.sure),
                 }
             })
             .collect();
+        let needed = |less_sure: bool| self.cfg.consecutive_frames + if less_sure { self.cfg.moving_run_extra_frames } else { 0 };
         let dt = self.last_t.map(|t0| t - t0).filter(|dt| *dt > 1e-6);
         let velocity = |c: &Candidate, from: Option<usize>| match (self.cfg.velocity_from_track, from, dt, camera) {
             (true, Some(i), Some(dt), Some((k, ego))) => track_velocity(k, ego, self.last[i].centre_px, c.centre_px, dt),
@@ -675,8 +676,8 @@ impl DynamicDetector {
         let threat = cands
             .iter()
             .zip(&runs)
-            .find(|(_, (n, _, sure))| *sure && *n >= self.cfg.consecutive_frames)
-            .map(|(c, (_, from, _))| Threat {
+            .find(|(_, (n, _, sure, less_sure))| *sure && *n >= needed(*less_sure))
+            .map(|(c, (_, from, _, _))| Threat {
                 t,
                 centre: c.centre,
                 image_velocity: velocity(c, *from),
@@ -686,12 +687,13 @@ impl DynamicDetector {
         self.last = cands
             .iter()
             .zip(&runs)
-            .map(|(c, (n, _, sure))| Tracked {
+            .map(|(c, (n, _, sure, less_sure))| Tracked {
                 centre: c.centre,
                 centre_px: c.centre_px,
                 velocity: c.image_velocity,
                 run: *n,
                 sure: *sure,
+                less_sure: *less_sure,
             })
             .collect();
         self.last_t = Some(t);
@@ -711,6 +713,8 @@ struct Tracked {
     run: u32,
     /// Whether a frame of the run was sure ([`Candidate::sure`]).
     sure: bool,
+    /// Whether a frame of the run was less sure (`moving_run_extra_frames`).
+    less_sure: bool,
 }
 
 /// The unexplained image motion (normalised units per second) of a centroid that moved from
@@ -1019,7 +1023,7 @@ mod tests {
     }
 
     #[test]
-    fn with_moving_run_prob_a_less_sure_blob_next_to_a_sure_one_makes_a_run_and_alone_none() {
+    fn with_moving_run_prob_a_less_sure_blob_next_to_a_sure_one_makes_a_run_and_alone_none_and_extra_frames_lengthen_it() {
         // Frames of a 12 x 10 region of the head's probability `p` at column `c`; the flow is
         // the scene's everywhere.
         let k = Intrinsics::from_hfov(160, 120, 80.0);
@@ -1067,6 +1071,19 @@ mod tests {
         // A sure blob with a less sure one beside it: the sure one continues, counted once.
         let got = run(&on, &[vec![(40, 0.995)], vec![(42, 0.995), (60, 0.95)]]);
         assert_eq!(got[1].as_ref().map(|t| t.bbox_px), Some([42, 30, 54, 40]));
+        // With moving_run_extra_frames, a run with a less sure frame needs that many more;
+        // a run of sure frames does not.
+        assert_eq!(on.moving_run_extra_frames, 0, "off by default");
+        let mut longer = on.clone();
+        longer.moving_run_extra_frames = 1;
+        let got = run(&longer, &[vec![(40, 0.995)], vec![(42, 0.95)], vec![(44, 0.95)]]);
+        assert!(got[1].is_none(), "sure then less sure: one frame more");
+        assert_eq!(got[2].as_ref().map(|t| t.bbox_px), Some([44, 30, 56, 40]));
+        let got = run(&longer, &[vec![(40, 0.95)], vec![(42, 0.95)], vec![(44, 0.995)]]);
+        assert!(got[1].is_none());
+        assert_eq!(got[2].as_ref().map(|t| t.bbox_px), Some([44, 30, 56, 40]));
+        let got = run(&longer, &[vec![(40, 0.995)], vec![(42, 0.995)]]);
+        assert_eq!(got[1].as_ref().map(|t| t.bbox_px), Some([42, 30, 54, 40]), "sure only: as before");
     }
 
     #[test]
