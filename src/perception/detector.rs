@@ -441,21 +441,30 @@ fn blobs_at(
         })
     };
     let min_px = (cfg.min_area_fraction * (w * h) as f64).ceil().max(1.0) as usize;
+    // The pixels inside the ignored border whose flow stays there too, the same for every head.
+    let kept: Vec<bool> = (0..w * h)
+        .map(|i| {
+            let (c, r) = (i % w, i / w);
+            let inside = c >= border && r >= border && c + border < w && r + border < h;
+            inside
+                && (!cfg.ignore_leaving_view || {
+                    let (x, y) = (c as f32 + 0.5 + flow.u[i], r as f32 + 0.5 + flow.v[i]);
+                    let b = border as f32;
+                    x >= b && y >= b && x < (w - border) as f32 && y < (h - border) as f32
+                })
+        })
+        .collect();
     heads
         .iter()
         .map(|&(prob, grow)| {
             let head = head_of(prob, grow);
             let hot: Vec<bool> = (0..w * h)
                 .map(|i| {
-                    let (c, r) = (i % w, i / w);
-                    let inside = c >= border && r >= border && c + border < w && r + border < h;
-                    let stays = !cfg.ignore_leaving_view || {
-                        let (x, y) = (c as f32 + 0.5 + flow.u[i], r as f32 + 0.5 + flow.v[i]);
-                        let b = border as f32;
-                        x >= b && y >= b && x < (w - border) as f32 && y < (h - border) as f32
-                    };
+                    if !kept[i] {
+                        return false;
+                    }
                     if let Some((_, grow)) = head {
-                        return inside && stays && flow.moving[i] >= grow;
+                        return flow.moving[i] >= grow;
                     }
                     let [a, b] = indep[i];
                     let sigma = flow.sigma(i);
@@ -465,7 +474,7 @@ fn blobs_at(
                     let m2 = (flow.u[i] * flow.u[i] + flow.v[i] * flow.v[i]) as f64;
                     let allowed2 = thresh2.max(rel2 * d2).max(measured_rel2 * m2);
                     let alone = cfg.min_sigma_alone_px > 0.0 && sigma > cfg.min_sigma_alone_px as f32;
-                    inside && stays && (loom[i] || alone || (uncertain && (joins || a * a + b * b > allowed2)))
+                    loom[i] || alone || (uncertain && (joins || a * a + b * b > allowed2))
                 })
                 .collect();
             let mut out = Vec::new();
