@@ -439,6 +439,18 @@ class TrainAndExport(unittest.TestCase):
         with contextlib.redirect_stdout(buf):
             motion_by_size.main([out, self.data, "--gate", "1e-9"])
         self.assertIn(f"object 400-1500 px: {n_val} pairs, seen in {n_val}, mean share of its pixels over the gate 1.00", buf.getvalue())
+        # enlarged twice the square keeps its class (sizes at the data's resolution) and is seen
+        # with 4 x 25 pixels over the gate
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            motion_by_size.main([out, self.data, "--gate", "1e-9", "--scale", "2"])
+        self.assertIn("frames enlarged 2 times", buf.getvalue())
+        self.assertIn(f"object 400-1500 px: {n_val} pairs, seen in {n_val}, mean share of its pixels over the gate 1.00", buf.getvalue())
+        frames = np.arange(2 * 3 * 4, dtype=np.uint8).reshape(2, 3, 4)
+        big, mask = motion_by_size.enlarge(frames, np.eye(3, 4, dtype=bool), 2)
+        self.assertEqual((big.shape, mask.shape, int(mask.sum())), ((2, 6, 8), (6, 8), 12))
+        with self.assertRaises(SystemExit):  # no enlargement below 1
+            motion_by_size.main([out, self.data, "--scale", "0"])
         with self.assertRaises(SystemExit):  # a model without the head
             motion_by_size.main([plain, self.data])
         # the run's summary reports the head's validation loss, and its best
