@@ -83,6 +83,12 @@ pub struct SimConfig {
     /// Resolution the simulator renders for perception (the flow network's input size).
     pub render_width_px: usize,
     pub render_height_px: usize,
+    /// Perception runs on the flow averaged over blocks of this many pixels a side
+    /// ([`crate::flow::downsample`]), as `fly.perception_downsample` has it on the vehicle: the
+    /// flow at the render size, the percepts at that size divided by this. 1 (the default,
+    /// and for configs written before the key): at the render size.
+    #[serde(default = "one_px")]
+    pub perception_downsample: usize,
     /// Modelled delay from frame capture to a percept being available (inference + transfer).
     pub perception_latency_s: f64,
     /// Ablation: the perception parts named here get the renderer's true flow (the oracle's)
@@ -376,6 +382,10 @@ fn one() -> u32 {
     1
 }
 
+fn one_px() -> usize {
+    1
+}
+
 fn two() -> f64 {
     2.0
 }
@@ -407,6 +417,7 @@ flow_source_keys! {
     SimOverride for SimConfig {
         render_width_px: usize,
         render_height_px: usize,
+        perception_downsample: usize,
     }
 }
 
@@ -1010,9 +1021,38 @@ impl Config {
                 let s = $s;
                 size(concat!($p, ".render_width_px"), s.render_width_px)?;
                 size(concat!($p, ".render_height_px"), s.render_height_px)?;
+                let k = s.perception_downsample;
+                if !(1..=8).contains(&k)
+                    || s.render_width_px % k != 0
+                    || s.render_height_px % k != 0
+                    || s.render_width_px / k < 16
+                    || s.render_height_px / k < 16
+                {
+                    return Err(ConfigError::Invalid {
+                        key: concat!($p, ".perception_downsample"),
+                        value: k.to_string(),
+                        fix: format!(
+                            "must lie in [1, 8] and divide the render size {}x{} into at least 16x16 pixels (e.g. 2 for 640x480)",
+                            s.render_width_px, s.render_height_px
+                        ),
+                    });
+                }
             }};
         }
         per_source!(sim_keys, s, "sim");
+        for kind in crate::flow::FlowKind::ALL {
+            let c = self.for_flow(kind);
+            if c.sim.perception_downsample > 1 && c.detector.min_static_rejection > 0.0 {
+                return Err(ConfigError::Invalid {
+                    key: "sim.perception_downsample",
+                    value: c.sim.perception_downsample.to_string(),
+                    fix: format!(
+                        "{kind:?}'s detector has min_static_rejection = {}, which checks each blob against the frames at the flow's own size: keep the flow at the render size (1) or set min_static_rejection to 0",
+                        c.detector.min_static_rejection
+                    ),
+                });
+            }
+        }
         nonneg("sim.perception_latency_s", s.perception_latency_s)?;
         let f = &self.flow;
         pos("flow.oracle_base_sigma_px", f.oracle_base_sigma_px)?;
@@ -1443,6 +1483,37 @@ mod tests {
         assert!(e.contains("sim.dis.render_height_px"), "{e}");
         let e = with("[sim.dis]\ntime_limit_s = 5.0").unwrap_err().to_string();
         assert!(e.contains("time_limit_s"), "{e}");
+    }
+
+    #[test]
+    fn perception_downsample_divides_the_render_size_and_is_set_per_flow_source() {
+        use crate::flow::FlowKind;
+        let with = |table: &str| Config::from_toml_str(&shipped_with(table), "x.toml");
+        let c = with("[sim.onnx]\nrender_width_px = 640\nrender_height_px = 480\nperception_downsample = 2").unwrap();
+        assert_eq!(c.for_flow(FlowKind::Onnx).sim.perception_downsample, 2);
+        assert_eq!(
+            c.for_flow(FlowKind::Oracle).sim.perception_downsample,
+            1,
+            "the others stay at the render size"
+        );
+        for (table, named) in [
+            (
+                "[sim.onnx]\nrender_width_px = 640\nperception_downsample = 3",
+                "sim.onnx.perception_downsample",
+            ),
+            ("[sim.onnx]\nperception_downsample = 0", "sim.onnx.perception_downsample"),
+            ("[sim.onnx]\nperception_downsample = 16", "sim.onnx.perception_downsample"),
+        ] {
+            let e = with(table).unwrap_err().to_string();
+            assert!(e.contains(named), "{table}: {e}");
+        }
+        // The detector's check against the frames needs the flow at their size.
+        let mut c = c;
+        c.detector.min_static_rejection = 1.5;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("sim.perception_downsample") && e.contains("min_static_rejection"), "{e}");
+        c.sim.onnx = None;
+        assert!(c.validate().is_ok());
     }
 
     #[test]

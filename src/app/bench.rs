@@ -214,7 +214,7 @@ pub fn run(cfg: &Config, iterations: usize) -> Result<LatencyReport> {
         conv.push(t0.elapsed().as_secs_f64());
 
         let t0 = Instant::now();
-        let small = super::downsample_flow(&flow, k);
+        let small = crate::flow::downsample(&flow, k);
         let t1 = Instant::now();
         ctl.on_flow(now, &out(&small, now), Some(&state));
         let t2 = Instant::now();
@@ -240,9 +240,9 @@ pub fn run(cfg: &Config, iterations: usize) -> Result<LatencyReport> {
         // Dodge: a fresh controller, one frame of the object already seen; time the second.
         let mut c = Controller::new(cfg, pintr, anchor(), now);
         c.decide(now, true, Some(&state));
-        c.on_flow(now, &out(&super::downsample_flow(&threat, k), now), Some(&state));
+        c.on_flow(now, &out(&crate::flow::downsample(&threat, k), now), Some(&state));
         let t0 = Instant::now();
-        let small_threat = super::downsample_flow(&threat, k);
+        let small_threat = crate::flow::downsample(&threat, k);
         let started = c.on_flow(now, &out(&small_threat, now), Some(&state));
         let sp = match c.decide(now, true, Some(&state)) {
             Action::Send(sp) => sp,

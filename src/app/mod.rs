@@ -71,65 +71,6 @@ pub fn ego_between(a: &VehicleState, b: &VehicleState, dt: f64) -> EgoMotion {
     }
 }
 
-/// The flow field averaged over `k` x `k` blocks, at the resolution perception runs at (the
-/// core's thresholds are tuned at the simulator's 160 x 120). Displacements and sigmas are in
-/// the small image's pixels; a block's sigma is its largest (an uncertain rim stays visible).
-pub fn downsample_flow(f: &FlowField, k: usize) -> FlowField {
-    if k <= 1 {
-        return f.clone();
-    }
-    let (w, h) = (f.width / k, f.height / k);
-    let mean = 1.0 / (k * k * k) as f32;
-    let kf = k as f32;
-    // Per output row: the k source rows combined element-wise first (contiguous, so it
-    // vectorises), then each run of k columns reduced.
-    let reduce = |src: &[f32], sum: bool| -> Vec<f32> {
-        let mut out = Vec::with_capacity(w * h);
-        let mut acc = vec![0f32; w * k];
-        for r in 0..h {
-            acc.copy_from_slice(&src[r * k * f.width..r * k * f.width + w * k]);
-            for rr in r * k + 1..(r + 1) * k {
-                let row = &src[rr * f.width..rr * f.width + w * k];
-                if sum {
-                    acc.iter_mut().zip(row).for_each(|(a, &x)| *a += x);
-                } else {
-                    acc.iter_mut().zip(row).for_each(|(a, &x)| *a = a.max(x));
-                }
-            }
-            out.extend(acc.chunks_exact(k).map(|c| {
-                if sum {
-                    c.iter().sum::<f32>() * mean
-                } else {
-                    c.iter().copied().fold(f32::NEG_INFINITY, f32::max) / kf
-                }
-            }));
-        }
-        out
-    };
-    let (u, v, su, sv) = (
-        reduce(&f.u, true),
-        reduce(&f.v, true),
-        reduce(&f.sigma_u, false),
-        reduce(&f.sigma_v, false),
-    );
-    FlowField {
-        width: w,
-        height: h,
-        t: f.t,
-        dt_s: f.dt_s,
-        u,
-        v,
-        sigma_u: su,
-        sigma_v: sv,
-        // The block's mean probability, as the flow's mean (the sum reduction over k^3).
-        moving: if f.moving.is_empty() {
-            Vec::new()
-        } else {
-            reduce(&f.moving, true).into_iter().map(|p| (p * kf).clamp(0.0, 1.0)).collect()
-        },
-    }
-}
-
 /// Flow on every newest frame until `frames` closes; results go to `out` (capacity 1: while
 /// control is busy the camera slot keeps only the newest frame).
 pub fn spawn_inference(
@@ -174,7 +115,7 @@ pub fn spawn_inference(
                     est.estimate(&pair)
                         .map_err(|e| e.to_string())
                         .and_then(|f| f.check().map(|_| f).map_err(|e| e.to_string()))
-                        .map(|f| downsample_flow(&f, downsample))
+                        .map(|f| crate::flow::downsample(&f, downsample))
                 };
                 let ego = match (&p.state, &next.state) {
                     (Some(a), Some(b)) => Some(ego_between(a, b, dt)),
@@ -633,31 +574,6 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn downsampled_flow_keeps_motion_in_small_pixels_and_the_worst_sigma() {
-        let (w, h) = (8, 4);
-        let mut f = FlowField {
-            width: w,
-            height: h,
-            t: 1.0,
-            dt_s: 0.05,
-            u: vec![4.0; w * h],
-            v: (0..w * h).map(|i| (i % w) as f32).collect(),
-            sigma_u: vec![0.4; w * h],
-            sigma_v: vec![0.4; w * h],
-            moving: Vec::new(),
-        };
-        f.sigma_u[w + 1] = 8.0;
-        let d = downsample_flow(&f, 2);
-        assert_eq!((d.width, d.height, d.t, d.dt_s), (4, 2, 1.0, 0.05));
-        assert_eq!(d.u, vec![2.0; 8], "4 px in the big image = 2 px in the half-size one");
-        assert_eq!(d.v[0], 0.25, "mean of columns 0 and 1, halved");
-        assert_eq!(d.sigma_u[0], 4.0, "the block's worst sigma, halved");
-        assert_eq!(d.sigma_u[1], 0.2);
-        assert!(d.check().is_ok());
-        assert_eq!(downsample_flow(&f, 1).u, f.u);
-    }
 
     /// An estimator that returns NaN flow.
     struct NanFlow;

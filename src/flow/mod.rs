@@ -172,6 +172,66 @@ impl FlowKind {
     pub const ALL: [FlowKind; 4] = [FlowKind::Oracle, FlowKind::Dis, FlowKind::Farneback, FlowKind::Onnx];
 }
 
+/// The flow field averaged over `k` x `k` blocks, at the resolution perception runs at
+/// (`fly.perception_downsample` on the vehicle, `sim.perception_downsample` in the simulator).
+/// Displacements and sigmas are in the small image's pixels; a block's sigma is its largest
+/// (an uncertain rim stays visible).
+pub fn downsample(f: &FlowField, k: usize) -> FlowField {
+    if k <= 1 {
+        return f.clone();
+    }
+    let (w, h) = (f.width / k, f.height / k);
+    let mean = 1.0 / (k * k * k) as f32;
+    let kf = k as f32;
+    // Per output row: the k source rows combined element-wise first (contiguous, so it
+    // vectorises), then each run of k columns reduced.
+    let reduce = |src: &[f32], sum: bool| -> Vec<f32> {
+        let mut out = Vec::with_capacity(w * h);
+        let mut acc = vec![0f32; w * k];
+        for r in 0..h {
+            acc.copy_from_slice(&src[r * k * f.width..r * k * f.width + w * k]);
+            for rr in r * k + 1..(r + 1) * k {
+                let row = &src[rr * f.width..rr * f.width + w * k];
+                if sum {
+                    acc.iter_mut().zip(row).for_each(|(a, &x)| *a += x);
+                } else {
+                    acc.iter_mut().zip(row).for_each(|(a, &x)| *a = a.max(x));
+                }
+            }
+            out.extend(acc.chunks_exact(k).map(|c| {
+                if sum {
+                    c.iter().sum::<f32>() * mean
+                } else {
+                    c.iter().copied().fold(f32::NEG_INFINITY, f32::max) / kf
+                }
+            }));
+        }
+        out
+    };
+    let (u, v, su, sv) = (
+        reduce(&f.u, true),
+        reduce(&f.v, true),
+        reduce(&f.sigma_u, false),
+        reduce(&f.sigma_v, false),
+    );
+    FlowField {
+        width: w,
+        height: h,
+        t: f.t,
+        dt_s: f.dt_s,
+        u,
+        v,
+        sigma_u: su,
+        sigma_v: sv,
+        // The block's mean probability, as the flow's mean (the sum reduction over k^3).
+        moving: if f.moving.is_empty() {
+            Vec::new()
+        } else {
+            reduce(&f.moving, true).into_iter().map(|p| (p * kf).clamp(0.0, 1.0)).collect()
+        },
+    }
+}
+
 pub fn build(kind: FlowKind, cfg: &crate::config::FlowConfig) -> Result<Box<dyn FlowEstimator>, FlowError> {
     let est: Box<dyn FlowEstimator> = match kind {
         FlowKind::Oracle => Box::new(oracle::OracleFlow::new(cfg)),
@@ -184,4 +244,34 @@ pub fn build(kind: FlowKind, cfg: &crate::config::FlowConfig) -> Result<Box<dyn 
     } else {
         est
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn downsampled_flow_keeps_motion_in_small_pixels_and_the_worst_sigma() {
+        let (w, h) = (8, 4);
+        let mut f = FlowField {
+            width: w,
+            height: h,
+            t: 1.0,
+            dt_s: 0.05,
+            u: vec![4.0; w * h],
+            v: (0..w * h).map(|i| (i % w) as f32).collect(),
+            sigma_u: vec![0.4; w * h],
+            sigma_v: vec![0.4; w * h],
+            moving: Vec::new(),
+        };
+        f.sigma_u[w + 1] = 8.0;
+        let d = downsample(&f, 2);
+        assert_eq!((d.width, d.height, d.t, d.dt_s), (4, 2, 1.0, 0.05));
+        assert_eq!(d.u, vec![2.0; 8], "4 px in the big image = 2 px in the half-size one");
+        assert_eq!(d.v[0], 0.25, "mean of columns 0 and 1, halved");
+        assert_eq!(d.sigma_u[0], 4.0, "the block's worst sigma, halved");
+        assert_eq!(d.sigma_u[1], 0.2);
+        assert!(d.check().is_ok());
+        assert_eq!(downsample(&f, 1).u, f.u);
+    }
 }

@@ -201,6 +201,11 @@ pub fn run_recorded(
     };
     let sim = method.sim_config(cfg);
     let intr = Intrinsics::from_hfov(sim.render_width_px, sim.render_height_px, cfg.camera.hfov_deg);
+    // Perception's own size: the flow averaged over k x k blocks (`sim.perception_downsample`),
+    // as the vehicle's app does with `fly.perception_downsample`.
+    let k = sim.perception_downsample.max(1);
+    let pintr = Intrinsics::from_hfov(sim.render_width_px / k, sim.render_height_px / k, cfg.camera.hfov_deg);
+    let small = |f: FlowField| if k > 1 { crate::flow::downsample(&f, k) } else { f };
     let renderer = Renderer::new(intr);
     let mut estimator: Option<Box<dyn FlowEstimator>> = None;
     let mut pilot = match method {
@@ -303,17 +308,22 @@ pub fn run_recorded(
                                 debug_near_points(&scene, prev, &truth, &flow, &intr, &ego, cfg);
                             }
                         }
+                        // What perception reads: the flow at its own size (the estimator's,
+                        // at the render size, goes to the frame hook).
+                        let seen = (k > 1).then(|| small(flow.clone()));
+                        let pflow = seen.as_ref().unwrap_or(&flow);
                         if let Some(rec) = rec {
                             rec.perception_input(FlowInput {
-                                flow: flow.clone(),
-                                intrinsics: intr,
+                                flow: pflow.clone(),
+                                intrinsics: pintr,
                                 ego,
                             });
                         }
                         let oracle_for = &cfg.sim.oracle_for;
                         let truth_flow = (!oracle_for.is_empty())
                             .then(|| crate::flow::oracle::OracleFlow::new(&cfg.flow).estimate(&pair).ok())
-                            .flatten();
+                            .flatten()
+                            .map(small);
                         // Free space's flow from the frame `baseline` back, when there is one.
                         let long = history
                             .front()
@@ -335,15 +345,17 @@ pub fn run_recorded(
                                 if let (true, Ok(f)) = (tracing::enabled!(tracing::Level::DEBUG), &f) {
                                     debug_long_against_truth(&pair, f, &intr, &ego, cfg);
                                 }
-                                f.ok().map(|f| (f, ego))
+                                f.ok().map(|f| (small(f), ego))
                             });
                         let beside = crate::control::pilot::Beside {
                             long: long.as_ref().map(|(f, e)| (f, e)),
-                            images: Some((pair.prev, pair.next)),
+                            // The frames at the render size: for a flow at that size only (the
+                            // config refuses the one key that reads them with a smaller one).
+                            images: (k == 1).then_some((pair.prev, pair.next)),
                         };
                         percept.percept = match &truth_flow {
-                            Some(tf) => pilot.perceive_ablated(&flow, tf, oracle_for, beside, &intr, &ego),
-                            None => pilot.perceive_with(&flow, beside, &intr, &ego),
+                            Some(tf) => pilot.perceive_ablated(pflow, tf, oracle_for, beside, &pintr, &ego),
+                            None => pilot.perceive_with(pflow, beside, &pintr, &ego),
                         };
                         if let Some(rec) = rec {
                             rec.annotations(flow.t, percept.percept.free.as_ref(), percept.percept.threat.as_ref());
@@ -1099,5 +1111,45 @@ mod tests {
         let max = |v: Vec<f64>| v.into_iter().fold(0.0, f64::max);
         let (one, five) = (max(thresholds(1, 2.0)), max(thresholds(5, 2.0)));
         assert!(one > 0.0 && five > 3.0 * one, "one frame {one} px, five frames {five} px");
+    }
+
+    #[test]
+    fn with_perception_downsample_perception_reads_the_flow_at_its_own_size() {
+        // Seed 0's first second, true flow, rendered at (w, h) and perceived at 1/k of it:
+        // the largest free-space threshold (pixels of perception's image) and the flow sizes
+        // the frame hook saw.
+        let flown = |w: usize, h: usize, k: usize| {
+            let mut cfg = Config::default_config();
+            cfg.sim.time_limit_s = 1.0;
+            (cfg.sim.render_width_px, cfg.sim.render_height_px, cfg.sim.perception_downsample) = (w, h, k);
+            cfg.sim.oracle = None;
+            cfg.validate().expect("valid");
+            let (mut threshold, mut sizes) = (0.0f64, std::collections::BTreeSet::new());
+            let mut hook = |_: &Frame, flow: Option<&FlowField>, free: Option<&FreeSpace>, _: Option<&Threat>| {
+                threshold = threshold.max(free.map_or(0.0, |f| f.threshold_px));
+                sizes.extend(flow.map(|f| (f.width, f.height)));
+            };
+            let method = Method::MinNav {
+                flow: FlowKind::Oracle,
+                explore: true,
+            };
+            let r = run(&Scenario::generate(0), &cfg, method, Some(&mut hook));
+            assert!(r.frames > 10, "{r:?}");
+            (threshold, sizes)
+        };
+        let (big, big_sizes) = flown(320, 240, 1);
+        let (halved, halved_sizes) = flown(320, 240, 2);
+        let (rendered_small, _) = flown(160, 120, 1);
+        assert_eq!(big_sizes, [(320, 240)].into(), "the hook sees the render size");
+        assert_eq!(halved_sizes, big_sizes, "... with the key too");
+        // A point at clear_distance_m moves half as many pixels in an image of half the size.
+        assert!(
+            big > 0.0 && (halved / big - 0.5).abs() < 0.05,
+            "{big} px at 320x240, {halved} px perceived at 160x120"
+        );
+        assert!(
+            (halved / rendered_small - 1.0).abs() < 0.05,
+            "{halved} px against {rendered_small} px rendered at 160x120"
+        );
     }
 }
