@@ -1,42 +1,87 @@
 #!/usr/bin/env python3
-"""Summarise a simulated flight's flow against the truth, from its debug log.
+"""Summarise how an estimated flow compares with the simulator's truth in closed loop.
 
-    RUST_LOG=minnav=debug minnav sim --seed 5 --flow onnx --config C 2>&1 | scripts/against-truth.py [--until T]
+`minnav sim` logs one `against truth` line per frame at debug level when its flow is not the
+oracle (src/sim/runner.rs, `debug_against_truth`): the estimate's EPE and median error, the
+median true flow magnitude (rotation removed) beside the free-space threshold, the estimate's
+median sigma, and the detector candidate each field gives. This prints percentiles of those and
+how often each field has a candidate:
 
-Reads the `against truth` lines (`sim::runner`, one per frame: the estimated flow's end-point
-error `epe`, its median error `median_error` and the true flow's median length
-`median_true_px`, all in pixels of the flow the estimator gave) and prints the frames read and
-the medians over them of each, and of the median error per pixel of true flow. --until T: only
-the frames before T seconds of flight (two flights agree only until their first different
-decision).
+    RUST_LOG=minnav::sim=debug target/release/minnav sim --seed 0 --flow onnx 2>&1 \\
+        | scripts/against-truth.py
+
+Several logs may be given as files instead of stdin; they are pooled. `--until T` reads only
+the frames before T s of flight (two flights of one seed agree until their first different
+decision). The row `error_per_true_px` is each frame's median error over its median true flow.
 """
-import argparse
 import re
-import statistics
 import sys
 
+KEYS = ["epe", "median_error", "median_true_px", "free_threshold_px", "median_sigma"]
+ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
-def main(argv=None):
-    a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    a.add_argument("--until", type=float, default=float("inf"), help="only frames before this flight time (s)")
-    args = a.parse_args(argv)
-    rows = []
-    for line in sys.stdin:
-        if " against truth t=" not in line or "epe=" not in line:
+
+def rows(lines):
+    for line in lines:
+        line = ANSI.sub("", line)
+        # The line `against truth` itself, not `memory against truth` and the like.
+        if ": against truth " not in line:
             continue
-        line = re.sub(r"\x1b\[[0-9;]*m", "", line)
-        t = float(re.search(r" t=([0-9.]+)", line).group(1))
-        if t >= args.until:
-            continue
-        field = lambda k: float(re.search(rf"\b{k}=([0-9.eE+-]+)", line).group(1))
-        rows.append((field("epe"), field("median_error"), field("median_true_px")))
-    if not rows:
-        sys.exit("error: no `against truth` lines: run the flight with RUST_LOG=minnav=debug and an estimated flow (--flow onnx, dis or farneback)")
-    med = lambda i: statistics.median(r[i] for r in rows)
-    rel = statistics.median(r[1] / r[2] for r in rows if r[2] > 0)
-    print(f"{len(rows)} frames: median epe {med(0):.3f} px, median error {med(1):.3f} px, "
-          f"median true flow {med(2):.3f} px, median error per px of true flow {rel:.3f}")
+        vals = {}
+        for k in KEYS:
+            m = re.search(rf"\b{k}=([-+\d.eE]+|NaN|inf)", line)
+            if m is None:
+                raise SystemExit(f"error: a line lacks {k}=: {line.strip()[:200]}")
+            vals[k] = float(m.group(1))
+        m = re.search(r" t=([-+\d.eE]+)", line)
+        vals["t"] = float(m.group(1)) if m else 0.0
+        vals["candidate_est"] = "candidate_est=Some" in line
+        vals["candidate_true"] = "candidate_true=Some" in line
+        yield vals
+
+
+def pct(xs, q):
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(q * len(xs)))]
+
+
+def main(argv):
+    until = float("inf")
+    if "--until" in argv:
+        i = argv.index("--until")
+        try:
+            until = float(argv[i + 1])
+        except (IndexError, ValueError):
+            raise SystemExit("error: --until needs a flight time in seconds, e.g. --until 12")
+        argv = argv[:i] + argv[i + 2 :]
+    if argv:
+        lines = []
+        for p in argv:
+            try:
+                with open(p) as f:
+                    lines.extend(f)
+            except OSError as e:
+                raise SystemExit(f"error: cannot read {p}: {e}")
+    else:
+        lines = sys.stdin
+    rs = [r for r in rows(lines) if r["t"] < until]
+    if not rs:
+        raise SystemExit(
+            "error: no `against truth` lines: run `minnav sim` with RUST_LOG=minnav::sim=debug and a "
+            "flow other than oracle (--flow dis or onnx)"
+        )
+    print(f"{len(rs)} frames")
+    print(f"{'':20} {'p10':>8} {'p50':>8} {'p90':>8}")
+    for k in KEYS:
+        xs = [r[k] for r in rs]
+        print(f"{k:20} {pct(xs, 0.1):8.3f} {pct(xs, 0.5):8.3f} {pct(xs, 0.9):8.3f}")
+    xs = [r["median_error"] / r["median_true_px"] for r in rs if r["median_true_px"] > 0]
+    if xs:
+        print(f"{'error_per_true_px':20} {pct(xs, 0.1):8.3f} {pct(xs, 0.5):8.3f} {pct(xs, 0.9):8.3f}")
+    est = sum(r["candidate_est"] for r in rs) / len(rs)
+    tru = sum(r["candidate_true"] for r in rs) / len(rs)
+    print(f"frames with a detector candidate: estimate {100 * est:.1f} %, truth {100 * tru:.1f} %")
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])
