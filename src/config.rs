@@ -234,9 +234,11 @@ pub struct FreeSpaceConfig {
     #[serde(default = "one")]
     pub accumulate_frames: u32,
     /// Free space is found in flow estimated from the frame this many frames back to the
-    /// present one (the simulator; 1: consecutive frames, and the value for configs written
-    /// before the key). Unlike a sum of per-frame flows, whose errors repeat from frame to
-    /// frame, the estimator sees the whole displacement.
+    /// present one (1: consecutive frames, and the value for configs written before the key);
+    /// onboard, frames the inference thread estimated flow on. Unlike a sum of per-frame flows,
+    /// whose errors repeat from frame to frame, the estimator sees the whole displacement. The
+    /// estimator then runs twice a frame; the detector and the memory keep the consecutive
+    /// frames' flow.
     #[serde(default = "one")]
     pub baseline_frames: u32,
     /// Free also below this fraction of the flow at `relative_percentile` (0-1) of the image:
@@ -246,6 +248,17 @@ pub struct FreeSpaceConfig {
     /// The target is the pixel nearest the image centre that is at least this fraction as deep
     /// inside the region as its deepest point (1 = always the deepest point).
     pub centre_depth_fraction: f64,
+    /// Keys that differ with one flow source, `[free_space.onnx]` and so on (see
+    /// [`Config::for_flow`]): an estimator whose error is of the order of one frame's parallax
+    /// needs the longer baseline.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle: Option<FreeSpaceOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dis: Option<FreeSpaceOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub farneback: Option<FreeSpaceOverride>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub onnx: Option<FreeSpaceOverride>,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -418,6 +431,13 @@ flow_source_keys! {
         render_width_px: usize,
         render_height_px: usize,
         perception_downsample: usize,
+    }
+}
+
+flow_source_keys! {
+    /// Free-space keys set for one flow source; those left out keep `[free_space]`'s value.
+    FreeSpaceOverride for FreeSpaceConfig {
+        baseline_frames: u32,
     }
 }
 
@@ -857,13 +877,14 @@ impl Config {
         if !c.detector.looming_flow_sources.contains(&flow) {
             c.detector.min_looming_per_s = 0.0;
         }
-        let (s, d, m, n, g) = (&c.sim, &c.detector, &c.memory, &c.navigator, &c.dodge);
-        let (os, od, om, on, og) = match flow {
-            FlowKind::Oracle => (&s.oracle, &d.oracle, &m.oracle, &n.oracle, &g.oracle),
-            FlowKind::Dis => (&s.dis, &d.dis, &m.dis, &n.dis, &g.dis),
-            FlowKind::Farneback => (&s.farneback, &d.farneback, &m.farneback, &n.farneback, &g.farneback),
-            FlowKind::Onnx => (&s.onnx, &d.onnx, &m.onnx, &n.onnx, &g.onnx),
+        let (s, d, m, n, g, f) = (&c.sim, &c.detector, &c.memory, &c.navigator, &c.dodge, &c.free_space);
+        let (os, od, om, on, og, of) = match flow {
+            FlowKind::Oracle => (&s.oracle, &d.oracle, &m.oracle, &n.oracle, &g.oracle, &f.oracle),
+            FlowKind::Dis => (&s.dis, &d.dis, &m.dis, &n.dis, &g.dis, &f.dis),
+            FlowKind::Farneback => (&s.farneback, &d.farneback, &m.farneback, &n.farneback, &g.farneback, &f.farneback),
+            FlowKind::Onnx => (&s.onnx, &d.onnx, &m.onnx, &n.onnx, &g.onnx, &f.onnx),
         };
+        let free_space = of.as_ref().map(|o| f.overridden(o));
         let sim = os.as_ref().map(|o| s.overridden(o));
         let detector = od.as_ref().map(|o| d.overridden(o));
         let memory = om.as_ref().map(|o| m.overridden(o));
@@ -884,18 +905,15 @@ impl Config {
         if let Some(g) = dodge {
             c.dodge = g;
         }
+        if let Some(f) = free_space {
+            c.free_space = f;
+        }
         c
     }
 
     /// Keys only the closed-loop simulator (`minnav sim`, `bench`) implements, set away from
     /// their neutral value: what `fly`, `sitl` and `replay` refuse, naming the fix.
     pub fn simulator_only_keys(&self) -> Result<(), String> {
-        if self.free_space.baseline_frames > 1 {
-            return Err(format!(
-                "free_space.baseline_frames = {} is implemented by the simulator only (its flow from frames further apart is neither estimated onboard nor recorded). Fix: set it to 1",
-                self.free_space.baseline_frames
-            ));
-        }
         if !self.sim.oracle_for.is_empty() {
             return Err("sim.oracle_for is the simulator's ablation: it needs the renderer's true flow. Fix: set it to []".into());
         }
@@ -1090,16 +1108,21 @@ impl Config {
                 fix: "must be \"ultrafast\", \"fast\" or \"medium\"".into(),
             });
         }
-        let fs = &self.free_space;
-        pos("free_space.clear_distance_m", fs.clear_distance_m)?;
-        pos("free_space.max_sigma_px", fs.max_sigma_px)?;
-        range("free_space.min_area_fraction", fs.min_area_fraction, 0.0, 1.0)?;
-        pos("free_space.min_lateral_speed_m_s", fs.min_lateral_speed_m_s)?;
-        range("free_space.centre_depth_fraction", fs.centre_depth_fraction, 0.05, 1.0)?;
-        range("free_space.relative_fraction", fs.relative_fraction, 0.0, 1.0)?;
-        range("free_space.relative_percentile", fs.relative_percentile, 0.0, 1.0)?;
-        range("free_space.accumulate_frames", fs.accumulate_frames as f64, 1.0, 100.0)?;
-        range("free_space.baseline_frames", fs.baseline_frames as f64, 1.0, 100.0)?;
+        macro_rules! free_space_keys {
+            ($fs:expr, $p:expr) => {{
+                let fs = $fs;
+                pos(concat!($p, ".clear_distance_m"), fs.clear_distance_m)?;
+                pos(concat!($p, ".max_sigma_px"), fs.max_sigma_px)?;
+                range(concat!($p, ".min_area_fraction"), fs.min_area_fraction, 0.0, 1.0)?;
+                pos(concat!($p, ".min_lateral_speed_m_s"), fs.min_lateral_speed_m_s)?;
+                range(concat!($p, ".centre_depth_fraction"), fs.centre_depth_fraction, 0.05, 1.0)?;
+                range(concat!($p, ".relative_fraction"), fs.relative_fraction, 0.0, 1.0)?;
+                range(concat!($p, ".relative_percentile"), fs.relative_percentile, 0.0, 1.0)?;
+                range(concat!($p, ".accumulate_frames"), fs.accumulate_frames as f64, 1.0, 100.0)?;
+                range(concat!($p, ".baseline_frames"), fs.baseline_frames as f64, 1.0, 100.0)?;
+            }};
+        }
+        per_source!(free_space_keys, &self.free_space, "free_space");
         let d = &self.detector;
         macro_rules! detector_keys {
             ($d:expr, $p:expr) => {{
@@ -1517,6 +1540,26 @@ mod tests {
     }
 
     #[test]
+    fn free_space_baseline_of_one_flow_source_replaces_the_common_one_for_that_source_only() {
+        use crate::flow::FlowKind;
+        let with = |table: &str| Config::from_toml_str(&shipped_with(table), "x.toml");
+        let c = with("[free_space.dis]\nbaseline_frames = 3").unwrap();
+        assert_eq!(c.for_flow(FlowKind::Dis).free_space.baseline_frames, 3);
+        assert_eq!(
+            c.for_flow(FlowKind::Dis).free_space.clear_distance_m,
+            c.free_space.clear_distance_m,
+            "keys left out stay"
+        );
+        for other in [FlowKind::Oracle, FlowKind::Farneback] {
+            assert_eq!(c.for_flow(other).free_space.baseline_frames, c.free_space.baseline_frames);
+        }
+        let e = with("[free_space.onnx]\nbaseline_frames = 0").unwrap_err().to_string();
+        assert!(e.contains("free_space.onnx.baseline_frames"), "{e}");
+        let e = with("[free_space.onnx]\nclear_distance_m = 2.0").unwrap_err().to_string();
+        assert!(e.contains("clear_distance_m"), "{e}");
+    }
+
+    #[test]
     fn navigator_and_dodge_keys_of_one_flow_source_replace_the_common_ones_for_that_source_only() {
         use crate::flow::FlowKind;
         let with = |table: &str| Config::from_toml_str(&shipped_with(table), "x.toml");
@@ -1668,10 +1711,9 @@ mod tests {
     fn keys_only_the_simulator_implements_are_named_with_their_fix() {
         let mut c = Config::default_config();
         assert_eq!(c.simulator_only_keys(), Ok(()));
+        // Estimated onboard and recorded too.
         c.free_space.baseline_frames = 5;
-        let e = c.simulator_only_keys().unwrap_err();
-        assert!(e.contains("free_space.baseline_frames = 5") && e.contains("set it to 1"), "{e}");
-        c.free_space.baseline_frames = 1;
+        assert_eq!(c.simulator_only_keys(), Ok(()));
         c.sim.oracle_for = vec![PerceptionPart::Detector];
         let e = c.simulator_only_keys().unwrap_err();
         assert!(e.contains("sim.oracle_for") && e.contains("[]"), "{e}");

@@ -75,9 +75,11 @@ fn sigterm(c: &Child) {
     assert!(ok, "kill -TERM");
 }
 
-/// A test config: small camera, fast DIS, short stall-to-LAND.
+/// A test config: small camera, fast DIS, short stall-to-LAND, free space on flow from two
+/// frames back (so the inference thread's second estimate runs in every fly test).
 fn test_config(dir: &Path) -> PathBuf {
     let text = include_str!("../config/default.toml")
+        .replace("baseline_frames = 1 ", "baseline_frames = 2 ")
         .replace("width_px = 640", "width_px = 160")
         .replace("height_px = 480", "height_px = 120")
         .replace("dis_preset = \"medium\"", "dis_preset = \"ultrafast\"")
@@ -218,7 +220,11 @@ fn check_recording(path: &Path, stdout: &str) -> Recorded {
         })
         .expect("the recording reads");
     assert!(scan.truncated.is_none(), "closed properly: {:?}", scan.truncated);
-    for t in Topic::ALL.iter().filter(|t| **t != Topic::FlowFailed) {
+    // Long-baseline flow only with `free_space.baseline_frames` > 1 (the fly tests' config).
+    for t in Topic::ALL
+        .iter()
+        .filter(|t| **t != Topic::FlowFailed && **t != Topic::LongPerceptionInput)
+    {
         assert!(counts.get(t.name()).is_some_and(|&n| n > 0), "no {} in {counts:?}", t.name());
     }
     let sent = number_after(stdout, "setpoints sent: ");
@@ -334,6 +340,10 @@ fn fly_recording_holds_every_setpoint_and_mavlink_frame_and_replays_identically(
     // The camera ran at its rate from start to SIGTERM; frames were recorded all along.
     assert!(r.counts["/camera/image"] > 100, "{:?}", r.counts);
     assert_eq!(r.metadata["minnav"]["flow_estimator"], "dis");
+    // Free space's flow from two frames back, beside each frame's own once there is such a
+    // frame (inputs are recorded from control start, frames before it too).
+    let (long, input) = (r.counts["/perception/long_input"], r.counts["/perception/input"]);
+    assert!(long > 50 && long <= input, "{:?}", r.counts);
     replays_identically(&path);
 }
 

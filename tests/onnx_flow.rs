@@ -6,7 +6,7 @@
 //! wheel into `.venv`.
 
 use minnav::app::latest::Latest;
-use minnav::app::{spawn_inference, Captured};
+use minnav::app::{spawn_inference, Captured, InferenceOptions};
 use minnav::config::Config;
 use minnav::flow::onnx::{OnnxError, OnnxFlow};
 use minnav::flow::{FlowError, FlowEstimator, FramePair, Gray};
@@ -189,7 +189,7 @@ fn on_the_inference_thread_nan_output_is_reported_invalid_and_good_output_arrive
         let est: Box<dyn FlowEstimator> = Box::new(load(model).unwrap());
         let latest = Arc::new(Latest::new());
         let (tx, mut rx) = tokio::sync::mpsc::channel(1);
-        let h = spawn_inference(est, 1, latest.clone(), tx);
+        let h = spawn_inference(est, InferenceOptions::PLAIN, latest.clone(), tx);
         let (a, b) = frames(40, 30);
         let cap = |seq: u64, t: f64, gray: Vec<u8>| Captured {
             seq,

@@ -133,6 +133,28 @@ fn a_recorded_flight_replays_with_identical_decisions_and_survives_cuts() {
 }
 
 #[test]
+fn a_flight_with_free_space_on_a_longer_baseline_records_that_flow_and_replays_identically() {
+    let mut cfg = Config::default_config();
+    cfg.free_space.baseline_frames = 3;
+    let path = scratch("long.mcap");
+    let (bytes, result) = record(&cfg, &path);
+    let rec = Recording::from_bytes("long.mcap", bytes);
+    let summary = info(&rec).unwrap();
+    let count = |t: Topic| summary.channels.iter().find(|c| c.topic == t.name()).map_or(0, |c| c.messages);
+    // Every frame but the first has its own flow; from the fourth on, flow from three back too.
+    assert_eq!(count(Topic::PerceptionInput), result.frames - 1);
+    assert_eq!(count(Topic::LongPerceptionInput), result.frames - 3);
+    let report = replay(&rec, &cfg, None).unwrap();
+    assert!(report.identical(), "{:?}", report.first_difference);
+    assert!(report.same_config);
+    // The free space it replays is the long baseline's: the same flight flown on consecutive
+    // frames perceives otherwise.
+    let plain = run(&one_tree(), &Config::default_config(), METHOD, None);
+    assert_ne!(plain.trajectory, result.trajectory);
+    std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
 fn overload_drops_frames_but_never_telemetry() {
     let path = scratch("overload.mcap");
     let opts = RecordOptions {

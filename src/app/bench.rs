@@ -154,6 +154,7 @@ pub fn run(cfg: &Config, iterations: usize) -> Result<LatencyReport> {
         t_capture: t,
         flow: Ok(f.clone()),
         ego: Some(ego),
+        long: None,
         inference_s: 0.0,
     };
     // A real UDP link to a local sink.

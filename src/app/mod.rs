@@ -1,7 +1,7 @@
 //! The real-time driver of `minnav fly` and `minnav sitl` (tokio):
 //!
 //! ```text
-//! camera thread ──Latest<Captured> (newest only)──▶ inference thread (flow)
+//! camera thread ──Latest<Captured> (newest only)──▶ inference thread (flow; free space's from further back)
 //!      ──mpsc(1)──▶ control task: Pilot (detector on every field, navigator, dodge,
 //!                   supervisor + geofence) → Guard → VehicleLink (MAVLink reader thread / writer)
 //! ```
@@ -16,7 +16,7 @@ pub mod latest;
 pub mod sitl;
 
 use crate::config::Config;
-use crate::control::pilot::Pilot;
+use crate::control::pilot::{Beside, Pilot};
 use crate::control::setpoint::Setpoint;
 use crate::control::{Geofence, Goal, VehicleState};
 use crate::flow::FlowKind;
@@ -58,6 +58,9 @@ pub struct FlowOut {
     pub t_capture: f64,
     pub flow: Result<FlowField, String>,
     pub ego: Option<EgoMotion>,
+    /// Free space's flow from `free_space.baseline_frames` frames back, with the camera's
+    /// motion over that span (none with a baseline of 1, and until there is such a frame).
+    pub long: Option<(FlowField, EgoMotion)>,
     pub inference_s: f64,
 }
 
@@ -71,64 +74,118 @@ pub fn ego_between(a: &VehicleState, b: &VehicleState, dt: f64) -> EgoMotion {
     }
 }
 
+/// How the inference thread turns frames into flow.
+#[derive(Clone, Copy, Debug)]
+pub struct InferenceOptions {
+    /// The flow is averaged over blocks this many pixels a side (`fly.perception_downsample`).
+    pub downsample: usize,
+    /// Free space's flow comes from the frame this many back (`free_space.baseline_frames`,
+    /// of the flow source flown); 1: none beside the consecutive frames' flow.
+    pub baseline_frames: usize,
+}
+
+impl InferenceOptions {
+    /// Flow at the frames' size, consecutive frames only.
+    pub const PLAIN: InferenceOptions = InferenceOptions {
+        downsample: 1,
+        baseline_frames: 1,
+    };
+
+    /// What `cfg` asks for with its `fly.flow`.
+    pub fn from_config(cfg: &Config) -> Self {
+        Self {
+            downsample: cfg.fly.perception_downsample,
+            baseline_frames: cfg.for_flow(cfg.fly.flow).free_space.baseline_frames.max(1) as usize,
+        }
+    }
+}
+
+/// The flow from frame `a` to frame `b`, checked and averaged over `downsample` blocks.
+fn flow_between(est: &mut dyn FlowEstimator, a: &Captured, b: &Captured, downsample: usize) -> Result<FlowField, String> {
+    if a.width != b.width || a.height != b.height || b.t <= a.t {
+        return Err("frame size changed or time went backwards".to_string());
+    }
+    let truth = match (&a.sim, &b.sim) {
+        (Some(x), Some(y)) => Some(true_flow(x, y)),
+        _ => None,
+    };
+    let pair = FramePair {
+        prev: Gray {
+            width: a.width,
+            height: a.height,
+            data: &a.gray,
+        },
+        next: Gray {
+            width: b.width,
+            height: b.height,
+            data: &b.gray,
+        },
+        t_prev: a.t,
+        t_next: b.t,
+        truth: truth.as_ref(),
+    };
+    est.estimate(&pair)
+        .map_err(|e| e.to_string())
+        .and_then(|f| f.check().map(|_| f).map_err(|e| e.to_string()))
+        .map(|f| crate::flow::downsample(&f, downsample))
+}
+
+/// The camera's motion from `a` to `b`, where both have telemetry.
+fn ego_of(a: &Captured, b: &Captured) -> Option<EgoMotion> {
+    match (&a.state, &b.state) {
+        (Some(x), Some(y)) => Some(ego_between(x, y, b.t - a.t)),
+        _ => None,
+    }
+}
+
 /// Flow on every newest frame until `frames` closes; results go to `out` (capacity 1: while
-/// control is busy the camera slot keeps only the newest frame).
+/// control is busy the camera slot keeps only the newest frame). With
+/// `opts.baseline_frames` = n > 1, also the flow from the frame n back (of those this thread
+/// got: frames the slot dropped do not count) for free space, once there is one and the
+/// frame's own flow is valid; where that second estimate fails, free space reads the frame's
+/// own flow.
 pub fn spawn_inference(
     mut est: Box<dyn FlowEstimator>,
-    downsample: usize,
+    opts: InferenceOptions,
     frames: Arc<Latest<Captured>>,
     out: tokio::sync::mpsc::Sender<FlowOut>,
 ) -> std::thread::JoinHandle<()> {
+    let baseline = opts.baseline_frames.max(1);
     std::thread::Builder::new()
         .name("inference".into())
         .spawn(move || {
-            let mut prev: Option<Captured> = None;
+            // The last frames, newest at the back: the previous one, back to `baseline` ago.
+            let mut history: std::collections::VecDeque<Captured> = std::collections::VecDeque::new();
             while let Some(next) = frames.take_blocking() {
                 let t0 = Instant::now();
-                let Some(p) = prev.take() else {
-                    prev = Some(next);
+                let Some(p) = history.back() else {
+                    history.push_back(next);
                     continue;
                 };
-                let dt = next.t - p.t;
-                let truth = match (&p.sim, &next.sim) {
-                    (Some(a), Some(b)) => Some(true_flow(a, b)),
-                    _ => None,
-                };
-                let flow = if p.width != next.width || p.height != next.height || dt <= 0.0 {
-                    Err("frame size changed or time went backwards".to_string())
-                } else {
-                    let pair = FramePair {
-                        prev: Gray {
-                            width: p.width,
-                            height: p.height,
-                            data: &p.gray,
-                        },
-                        next: Gray {
-                            width: next.width,
-                            height: next.height,
-                            data: &next.gray,
-                        },
-                        t_prev: p.t,
-                        t_next: next.t,
-                        truth: truth.as_ref(),
-                    };
-                    est.estimate(&pair)
-                        .map_err(|e| e.to_string())
-                        .and_then(|f| f.check().map(|_| f).map_err(|e| e.to_string()))
-                        .map(|f| crate::flow::downsample(&f, downsample))
-                };
-                let ego = match (&p.state, &next.state) {
-                    (Some(a), Some(b)) => Some(ego_between(a, b, dt)),
-                    _ => None,
-                };
+                let flow = flow_between(est.as_mut(), p, &next, opts.downsample);
+                let ego = ego_of(p, &next);
+                let long = history
+                    .front()
+                    .filter(|_| baseline > 1 && history.len() == baseline && flow.is_ok())
+                    .and_then(|far| {
+                        let f = flow_between(est.as_mut(), far, &next, opts.downsample);
+                        if let Err(e) = &f {
+                            tracing::debug!(t = next.t, "no long-baseline flow: {e}");
+                        }
+                        Some((f.ok()?, ego_of(far, &next)?))
+                    });
                 let msg = FlowOut {
                     seq: next.seq,
                     t_capture: next.t,
                     flow,
                     ego,
+                    long,
                     inference_s: t0.elapsed().as_secs_f64(),
                 };
-                prev = Some(next);
+                history.push_back(next);
+                while history.len() > baseline {
+                    history.pop_front();
+                }
                 if out.blocking_send(msg).is_err() {
                     return;
                 }
@@ -263,13 +320,24 @@ impl Controller {
             return false;
         };
         if let Some(r) = &self.rec {
+            if let Some((lf, le)) = &f.long {
+                r.rec.perception_long_input(FlowInput {
+                    flow: lf.clone(),
+                    intrinsics: self.intrinsics,
+                    ego: *le,
+                });
+            }
             r.rec.perception_input(FlowInput {
                 flow: flow.clone(),
                 intrinsics: self.intrinsics,
                 ego,
             });
         }
-        let percept = p.perceive(flow, &self.intrinsics, &ego);
+        let beside = Beside {
+            long: f.long.as_ref().map(|(lf, le)| (lf, le)),
+            images: None,
+        };
+        let percept = p.perceive_with(flow, beside, &self.intrinsics, &ego);
         if let Some(r) = &self.rec {
             r.rec.annotations(flow.t, percept.free.as_ref(), percept.threat.as_ref());
             r.rec.json(
@@ -548,8 +616,9 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
         frames.clone(),
         rec.clone(),
     );
-    let k = cfg.fly.perception_downsample;
-    let inf = spawn_inference(est, k, frames.clone(), tx);
+    let inference = InferenceOptions::from_config(cfg);
+    let k = inference.downsample;
+    let inf = spawn_inference(est, inference, frames.clone(), tx);
     let intr = Intrinsics::from_hfov(cfg.camera.width_px / k, cfg.camera.height_px / k, cfg.camera.hfov_deg);
     let mut ctl = Controller::new(
         &cfg.for_flow(cfg.fly.flow),
@@ -575,24 +644,43 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
 mod tests {
     use super::*;
 
-    /// An estimator that returns NaN flow.
-    struct NanFlow;
+    /// A uniform grey 32x24 frame with telemetry.
+    fn blank_frame(seq: u64, t: f64, state: VehicleState) -> Captured {
+        Captured {
+            seq,
+            t,
+            width: 32,
+            height: 24,
+            gray: vec![128; 32 * 24],
+            state: Some(state),
+            sim: None,
+        }
+    }
 
-    impl FlowEstimator for NanFlow {
+    /// An estimator whose flow across the image is the function of the pair's time span.
+    struct SpanFlow(fn(f64) -> f32);
+
+    /// Flow that is NaN.
+    const NAN_FLOW: SpanFlow = SpanFlow(|_| f32::NAN);
+    /// Flow of 1 px per second of the pair's span.
+    const ONE_PX_PER_S: SpanFlow = SpanFlow(|dt| dt as f32);
+
+    impl FlowEstimator for SpanFlow {
         fn name(&self) -> &'static str {
-            "nan"
+            "span"
         }
         fn needs_images(&self) -> bool {
             true
         }
         fn estimate(&mut self, pair: &FramePair) -> Result<FlowField, crate::flow::FlowError> {
             let n = pair.next.width * pair.next.height;
+            let dt = pair.t_next - pair.t_prev;
             Ok(FlowField {
                 width: pair.next.width,
                 height: pair.next.height,
                 t: pair.t_next,
-                dt_s: pair.t_next - pair.t_prev,
-                u: vec![f32::NAN; n],
+                dt_s: dt,
+                u: vec![(self.0)(dt); n],
                 v: vec![0.0; n],
                 sigma_u: vec![0.1; n],
                 sigma_v: vec![0.1; n],
@@ -602,25 +690,64 @@ mod tests {
     }
 
     #[test]
+    fn with_a_baseline_of_three_frames_the_inference_thread_adds_the_flow_from_three_frames_back() {
+        let frames = Arc::new(Latest::new());
+        let (tx, mut rx) = tokio::sync::mpsc::channel(1);
+        let opts = InferenceOptions {
+            downsample: 2,
+            baseline_frames: 3,
+        };
+        let h = spawn_inference(Box::new(ONE_PX_PER_S), opts, frames.clone(), tx);
+        let state = |t: f64| VehicleState {
+            t,
+            position_ned_m: Point3::new(0.0, 0.5 * t, -1.2),
+            velocity_ned_m_s: nalgebra::Vector3::new(0.0, 0.5, 0.0),
+            attitude: nalgebra::UnitQuaternion::identity(),
+        };
+        let frame = |seq: u64, t: f64| blank_frame(seq, t, state(t));
+        let mut outs = Vec::new();
+        frames.put(0.0, frame(0, 0.0));
+        // Each frame is put once the thread has taken the last (its result came back; the
+        // first has none, so it gets time).
+        std::thread::sleep(Duration::from_millis(100));
+        for seq in 1..5u64 {
+            let t = 0.05 * seq as f64;
+            frames.put(t, frame(seq, t));
+            outs.push(rx.blocking_recv().expect("a flow result"));
+        }
+        frames.close();
+        h.join().unwrap();
+        for (i, out) in outs.iter().enumerate() {
+            let flow = out.flow.as_ref().expect("valid flow");
+            assert_eq!((flow.width, flow.height), (16, 12), "averaged over 2 x 2 blocks");
+            assert!((flow.dt_s - 0.05).abs() < 1e-9, "the consecutive frames' flow");
+            match (i, &out.long) {
+                // Frames 1 and 2 have no frame three back.
+                (0 | 1, None) => {}
+                (_, Some((long, ego))) => {
+                    assert_eq!((long.width, long.height), (16, 12));
+                    assert!((long.dt_s - 0.15).abs() < 1e-9, "{}: from three frames back", long.dt_s);
+                    assert!((long.u[0] - 0.15 / 2.0).abs() < 1e-6, "{}: in the small image's pixels", long.u[0]);
+                    assert!((long.t - flow.t).abs() < 1e-12, "at the frame's own time");
+                    assert!((ego.velocity_cam_m_s.norm() - 0.5).abs() < 1e-9);
+                }
+                (i, long) => panic!("frame {}: long flow {:?}", i + 1, long.as_ref().map(|l| l.0.dt_s)),
+            }
+        }
+    }
+
+    #[test]
     fn nan_flow_never_reaches_the_pilot_and_ends_in_hover_then_land() {
         let frames = Arc::new(Latest::new());
         let (tx, mut rx) = tokio::sync::mpsc::channel(1);
-        let h = spawn_inference(Box::new(NanFlow), 1, frames.clone(), tx);
+        let h = spawn_inference(Box::new(NAN_FLOW), InferenceOptions::PLAIN, frames.clone(), tx);
         let state = VehicleState {
             t: 0.0,
             position_ned_m: Point3::new(0.0, 0.0, -1.2),
             velocity_ned_m_s: nalgebra::Vector3::zeros(),
             attitude: nalgebra::UnitQuaternion::identity(),
         };
-        let frame = |seq: u64, t: f64| Captured {
-            seq,
-            t,
-            width: 32,
-            height: 24,
-            gray: vec![128; 32 * 24],
-            state: Some(state),
-            sim: None,
-        };
+        let frame = |seq: u64, t: f64| blank_frame(seq, t, state);
         frames.put(0.0, frame(1, 0.0));
         std::thread::sleep(Duration::from_millis(50));
         frames.put(0.05, frame(2, 0.05));

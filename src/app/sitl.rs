@@ -9,7 +9,7 @@
 //! vehicle points at takeoff).
 
 use super::latest::Latest;
-use super::{drive, finish_recording, spawn_inference, Captured, Controller, RecordTo, Summary};
+use super::{drive, finish_recording, spawn_inference, Captured, Controller, InferenceOptions, RecordTo, Summary};
 use crate::config::Config;
 use crate::control::{Geofence, Goal, VehicleState};
 use crate::flow::FlowKind;
@@ -162,7 +162,11 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
     };
     let (tx, mut rx) = tokio::sync::mpsc::channel(1);
     // Rendered at the perception resolution already.
-    let inf = spawn_inference(est, 1, frames.clone(), tx);
+    let inference = InferenceOptions {
+        downsample: 1,
+        baseline_frames: cfg.for_flow(opts.flow).free_space.baseline_frames.max(1) as usize,
+    };
+    let inf = spawn_inference(est, inference, frames.clone(), tx);
     let mut ctl = Controller::new(&cfg.for_flow(opts.flow), intr, anchor, epoch.elapsed().as_secs_f64());
     if let Some(rec) = rec {
         ctl.record_to(rec, opts.flow);

@@ -16,7 +16,8 @@
 //! # For a driver
 //! Create one [`Recorder`] with [`flight_metadata`], hand [`writer::RecordHandle`] clones to
 //! the tasks, and call from each: `camera_frame` (returns false when dropped),
-//! `perception_input` and `annotations` per flow field, `json(Topic::Percept, ...)` with a
+//! `perception_long_input` (with `free_space.baseline_frames` > 1, when that flow is there)
+//! before `perception_input`, and `annotations`, per flow field, `json(Topic::Percept, ...)` with a
 //! [`replay::PerceptRecord`] when a percept reaches the control loop, `vehicle_state` per
 //! telemetry update, `decision` per control step, `setpoint` per setpoint sent, `mavlink` for every
 //! MAVLink frame in ([`writer::Direction::In`]) and out. Keep the order of these calls the
@@ -30,6 +31,7 @@
 //! | `/flow/image` | `foxglove.CompressedImage` PNG (direction = hue, magnitude = brightness, at most 160 px wide) | json | no (derived from the input) |
 //! | `/flow/uncertainty` | `foxglove.CompressedImage` PNG (sigma 0..4 px as black..white, at most 160 px wide) | json | no (derived from the input) |
 //! | `/perception/input` | none: [`flow_input`] binary | `minnav.flow_input.v2` | no |
+//! | `/perception/long_input` | none: [`flow_input`] binary (free space's flow from `free_space.baseline_frames` frames back; just before the frame's `/perception/input`) | `minnav.flow_input.v2` | no |
 //! | `/perception/flow_failed` | `minnav.FlowFailed` (the estimator gave no valid flow for a frame) | json | no |
 //! | `/perception/annotations` | `foxglove.ImageAnnotations` (free-space contour and centre, threat box) | json | no |
 //! | `/perception/percept` | `minnav.Percept` | json | no |
@@ -72,6 +74,7 @@ pub enum Topic {
     FlowImage,
     FlowUncertainty,
     PerceptionInput,
+    LongPerceptionInput,
     FlowFailed,
     Annotations,
     Percept,
@@ -88,11 +91,12 @@ pub enum Topic {
 }
 
 impl Topic {
-    pub const ALL: [Topic; 17] = [
+    pub const ALL: [Topic; 18] = [
         Topic::CameraImage,
         Topic::FlowImage,
         Topic::FlowUncertainty,
         Topic::PerceptionInput,
+        Topic::LongPerceptionInput,
         Topic::FlowFailed,
         Topic::Annotations,
         Topic::Percept,
@@ -114,6 +118,7 @@ impl Topic {
             Topic::FlowImage => "/flow/image",
             Topic::FlowUncertainty => "/flow/uncertainty",
             Topic::PerceptionInput => "/perception/input",
+            Topic::LongPerceptionInput => "/perception/long_input",
             Topic::FlowFailed => "/perception/flow_failed",
             Topic::Annotations => "/perception/annotations",
             Topic::Percept => "/perception/percept",
@@ -143,7 +148,7 @@ impl Topic {
                 _ => "foxglove.CompressedImage",
             },
             Topic::FlowImage | Topic::FlowUncertainty => "foxglove.CompressedImage",
-            Topic::PerceptionInput | Topic::MavlinkInRaw | Topic::MavlinkOutRaw => return None,
+            Topic::PerceptionInput | Topic::LongPerceptionInput | Topic::MavlinkInRaw | Topic::MavlinkOutRaw => return None,
             Topic::Annotations => "foxglove.ImageAnnotations",
             Topic::FlowFailed => "minnav.FlowFailed",
             Topic::Percept => "minnav.Percept",
@@ -159,7 +164,7 @@ impl Topic {
 
     pub fn message_encoding(self) -> &'static str {
         match self {
-            Topic::PerceptionInput => flow_input::ENCODING,
+            Topic::PerceptionInput | Topic::LongPerceptionInput => flow_input::ENCODING,
             Topic::MavlinkInRaw | Topic::MavlinkOutRaw => "mavlink",
             _ => "json",
         }

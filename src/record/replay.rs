@@ -18,13 +18,13 @@
 //! - The depth baseline cannot be replayed: it plans on rendered metric depth, which is not
 //!   recorded.
 
-use super::flow_input;
+use super::flow_input::{self, FlowInput};
 use super::reader::{MessageView, ReadError, Recording, Truncation};
 use super::writer::RecordHandle;
 use super::Topic;
 use crate::config::Config;
 use crate::control::navigator::Phase;
-use crate::control::pilot::{Percept, Pilot};
+use crate::control::pilot::{Beside, Percept, Pilot};
 use crate::control::supervisor::Decision;
 use crate::control::{Geofence, Goal, VehicleState};
 use crate::sim::runner::Method;
@@ -184,12 +184,13 @@ pub fn replay(rec: &Recording, cfg: &Config, out: Option<&RecordHandle>) -> Resu
     let mut pilot = Pilot::minnav(&cfg.for_flow(flow), setup.goal, setup.fence, explore, setup.t0);
     let mut state: Option<VehicleState> = None;
     let mut replayed: VecDeque<Percept> = VecDeque::new();
+    let mut long: Option<FlowInput> = None;
     let mut error: Option<ReplayError> = None;
     let path = rec.path.clone();
     let mut last_t = 0.0f64;
     let scan = rec.scan(|m| {
         last_t = last_t.max(m.log_time_s());
-        match step(m, &mut pilot, &mut state, &mut replayed, &mut report, out, &path) {
+        match step(m, &mut pilot, &mut state, &mut long, &mut replayed, &mut report, out, &path) {
             Ok(()) => ControlFlow::Continue(()),
             Err(e) => {
                 error = Some(e);
@@ -240,11 +241,14 @@ fn note_difference(
     }
 }
 
-/// One recorded message: feed the core, compare, pass through to `out`.
+/// One recorded message: feed the core, compare, pass through to `out`. `long`: the long
+/// baseline's flow recorded for the frame whose input comes next.
+#[allow(clippy::too_many_arguments)]
 fn step(
     m: MessageView,
     pilot: &mut Pilot,
     state: &mut Option<VehicleState>,
+    long: &mut Option<FlowInput>,
     replayed: &mut VecDeque<Percept>,
     report: &mut ReplayReport,
     out: Option<&RecordHandle>,
@@ -262,12 +266,25 @@ fn step(
             }
             *state = Some(s);
         }
+        Topic::LongPerceptionInput => {
+            *long = Some(flow_input::decode(m.data).map_err(|e| bad(path, &m, e))?);
+        }
         Topic::PerceptionInput => {
             let input = flow_input::decode(m.data).map_err(|e| bad(path, &m, e))?;
             report.perception_inputs += 1;
-            let p = pilot.perceive(&input.flow, &input.intrinsics, &input.ego);
+            // The long baseline's flow of this frame only (one left from a frame whose input
+            // was cut off belongs to no other).
+            let long = long.take().filter(|l| l.flow.t == input.flow.t);
+            let beside = Beside {
+                long: long.as_ref().map(|l| (&l.flow, &l.ego)),
+                images: None,
+            };
+            let p = pilot.perceive_with(&input.flow, beside, &input.intrinsics, &input.ego);
             if let Some(out) = out {
                 out.annotations(input.flow.t, p.free.as_ref(), p.threat.as_ref());
+                if let Some(l) = long {
+                    out.perception_long_input(l);
+                }
                 out.perception_input(input);
             }
             replayed.push_back(p);

@@ -230,6 +230,17 @@ impl RecordHandle {
         self.send(Item::FlowInput(Box::new(input)));
     }
 
+    /// Free space's flow from `free_space.baseline_frames` frames back to this one, with the
+    /// camera's motion over that span: given just before the frame's
+    /// [`Self::perception_input`], which replay hands it with. Never dropped.
+    pub fn perception_long_input(&self, input: FlowInput) {
+        self.send(Item::Bytes {
+            topic: Topic::LongPerceptionInput,
+            t: input.flow.t,
+            data: flow_input::encode(&input),
+        });
+    }
+
     /// A metadata record (written between chunks; the writer starts a new chunk after it).
     pub fn metadata(&self, name: &str, entries: BTreeMap<String, String>) {
         self.send(Item::Metadata {

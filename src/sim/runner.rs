@@ -232,7 +232,10 @@ pub fn run_recorded(
     let frame_every = (cfg.sim.physics_rate_hz / cfg.camera.rate_hz).round().max(1.0) as u64;
     // The last frames, newest at the back: the previous one, and back to the one
     // `free_space.baseline_frames` ago (free space's longer baseline).
-    let baseline = cfg.free_space.baseline_frames.max(1) as usize;
+    let baseline = match method {
+        Method::MinNav { flow, .. } => pilot_config(cfg, flow).free_space.baseline_frames.max(1) as usize,
+        Method::DepthBaseline => 1,
+    };
     let mut history: VecDeque<Frame> = VecDeque::new();
     let mut pending: VecDeque<Pending> = VecDeque::new();
     let mut path = 0.0;
@@ -312,13 +315,6 @@ pub fn run_recorded(
                         // at the render size, goes to the frame hook).
                         let seen = (k > 1).then(|| small(flow.clone()));
                         let pflow = seen.as_ref().unwrap_or(&flow);
-                        if let Some(rec) = rec {
-                            rec.perception_input(FlowInput {
-                                flow: pflow.clone(),
-                                intrinsics: pintr,
-                                ego,
-                            });
-                        }
                         let oracle_for = &cfg.sim.oracle_for;
                         let truth_flow = (!oracle_for.is_empty())
                             .then(|| crate::flow::oracle::OracleFlow::new(&cfg.flow).estimate(&pair).ok())
@@ -347,6 +343,21 @@ pub fn run_recorded(
                                 }
                                 f.ok().map(|f| (small(f), ego))
                             });
+                        // The long baseline's flow first: replay holds it for the frame's input.
+                        if let Some(rec) = rec {
+                            if let Some((f, e)) = &long {
+                                rec.perception_long_input(FlowInput {
+                                    flow: f.clone(),
+                                    intrinsics: pintr,
+                                    ego: *e,
+                                });
+                            }
+                            rec.perception_input(FlowInput {
+                                flow: pflow.clone(),
+                                intrinsics: pintr,
+                                ego,
+                            });
+                        }
                         let beside = crate::control::pilot::Beside {
                             long: long.as_ref().map(|(f, e)| (f, e)),
                             // The frames at the render size: for a flow at that size only (the
