@@ -91,11 +91,12 @@ impl InferenceOptions {
         baseline_frames: 1,
     };
 
-    /// What `cfg` asks for with its `fly.flow`.
-    pub fn from_config(cfg: &Config) -> Self {
+    /// Flow from `flow` averaged over `downsample` blocks, with the free-space baseline `cfg`
+    /// sets for that flow source.
+    pub fn for_flow(cfg: &Config, flow: FlowKind, downsample: usize) -> Self {
         Self {
-            downsample: cfg.fly.perception_downsample,
-            baseline_frames: cfg.for_flow(cfg.fly.flow).free_space.baseline_frames.max(1) as usize,
+            downsample,
+            baseline_frames: cfg.for_flow(flow).free_space.baseline_frames as usize,
         }
     }
 }
@@ -320,18 +321,13 @@ impl Controller {
             return false;
         };
         if let Some(r) = &self.rec {
-            if let Some((lf, le)) = &f.long {
-                r.rec.perception_long_input(FlowInput {
-                    flow: lf.clone(),
-                    intrinsics: self.intrinsics,
-                    ego: *le,
-                });
-            }
-            r.rec.perception_input(FlowInput {
+            let input = |flow: &FlowField, ego: EgoMotion| FlowInput {
                 flow: flow.clone(),
                 intrinsics: self.intrinsics,
                 ego,
-            });
+            };
+            r.rec
+                .perception_inputs(input(flow, ego), f.long.as_ref().map(|(lf, le)| input(lf, *le)));
         }
         let beside = Beside {
             long: f.long.as_ref().map(|(lf, le)| (lf, le)),
@@ -616,9 +612,8 @@ pub fn fly(cfg: &Config, opts: FlyOptions) -> Result<Summary> {
         frames.clone(),
         rec.clone(),
     );
-    let inference = InferenceOptions::from_config(cfg);
-    let k = inference.downsample;
-    let inf = spawn_inference(est, inference, frames.clone(), tx);
+    let k = cfg.fly.perception_downsample;
+    let inf = spawn_inference(est, InferenceOptions::for_flow(cfg, cfg.fly.flow, k), frames.clone(), tx);
     let intr = Intrinsics::from_hfov(cfg.camera.width_px / k, cfg.camera.height_px / k, cfg.camera.hfov_deg);
     let mut ctl = Controller::new(
         &cfg.for_flow(cfg.fly.flow),

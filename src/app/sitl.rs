@@ -162,11 +162,7 @@ pub fn sitl(cfg: &Config, scenario: &Scenario, opts: SitlOptions) -> Result<(Sum
     };
     let (tx, mut rx) = tokio::sync::mpsc::channel(1);
     // Rendered at the perception resolution already.
-    let inference = InferenceOptions {
-        downsample: 1,
-        baseline_frames: cfg.for_flow(opts.flow).free_space.baseline_frames.max(1) as usize,
-    };
-    let inf = spawn_inference(est, inference, frames.clone(), tx);
+    let inf = spawn_inference(est, InferenceOptions::for_flow(cfg, opts.flow, 1), frames.clone(), tx);
     let mut ctl = Controller::new(&cfg.for_flow(opts.flow), intr, anchor, epoch.elapsed().as_secs_f64());
     if let Some(rec) = rec {
         ctl.record_to(rec, opts.flow);

@@ -16,8 +16,8 @@
 //! # For a driver
 //! Create one [`Recorder`] with [`flight_metadata`], hand [`writer::RecordHandle`] clones to
 //! the tasks, and call from each: `camera_frame` (returns false when dropped),
-//! `perception_long_input` (with `free_space.baseline_frames` > 1, when that flow is there)
-//! before `perception_input`, and `annotations`, per flow field, `json(Topic::Percept, ...)` with a
+//! `perception_inputs` (the flow field, and free space's from `free_space.baseline_frames`
+//! back where there is one) and `annotations` per flow field, `json(Topic::Percept, ...)` with a
 //! [`replay::PerceptRecord`] when a percept reaches the control loop, `vehicle_state` per
 //! telemetry update, `decision` per control step, `setpoint` per setpoint sent, `mavlink` for every
 //! MAVLink frame in ([`writer::Direction::In`]) and out. Keep the order of these calls the

@@ -282,10 +282,7 @@ fn step(
             let p = pilot.perceive_with(&input.flow, beside, &input.intrinsics, &input.ego);
             if let Some(out) = out {
                 out.annotations(input.flow.t, p.free.as_ref(), p.threat.as_ref());
-                if let Some(l) = long {
-                    out.perception_long_input(l);
-                }
-                out.perception_input(input);
+                out.perception_inputs(input, long);
             }
             replayed.push_back(p);
         }

@@ -230,15 +230,19 @@ impl RecordHandle {
         self.send(Item::FlowInput(Box::new(input)));
     }
 
-    /// Free space's flow from `free_space.baseline_frames` frames back to this one, with the
-    /// camera's motion over that span: given just before the frame's
-    /// [`Self::perception_input`], which replay hands it with. Never dropped.
-    pub fn perception_long_input(&self, input: FlowInput) {
-        self.send(Item::Bytes {
-            topic: Topic::LongPerceptionInput,
-            t: input.flow.t,
-            data: flow_input::encode(&input),
-        });
+    /// [`Self::perception_input`], with free space's flow from `free_space.baseline_frames`
+    /// frames back to this one (and the camera's motion over that span) where there is one:
+    /// that goes first, on `/perception/long_input`, so replay holds it for the frame's input.
+    /// Never dropped.
+    pub fn perception_inputs(&self, input: FlowInput, long: Option<FlowInput>) {
+        if let Some(l) = long {
+            self.send(Item::Bytes {
+                topic: Topic::LongPerceptionInput,
+                t: l.flow.t,
+                data: flow_input::encode(&l),
+            });
+        }
+        self.perception_input(input);
     }
 
     /// A metadata record (written between chunks; the writer starts a new chunk after it).

@@ -343,20 +343,13 @@ pub fn run_recorded(
                                 }
                                 f.ok().map(|f| (small(f), ego))
                             });
-                        // The long baseline's flow first: replay holds it for the frame's input.
                         if let Some(rec) = rec {
-                            if let Some((f, e)) = &long {
-                                rec.perception_long_input(FlowInput {
-                                    flow: f.clone(),
-                                    intrinsics: pintr,
-                                    ego: *e,
-                                });
-                            }
-                            rec.perception_input(FlowInput {
-                                flow: pflow.clone(),
+                            let input = |flow: &FlowField, ego: EgoMotion| FlowInput {
+                                flow: flow.clone(),
                                 intrinsics: pintr,
                                 ego,
-                            });
+                            };
+                            rec.perception_inputs(input(pflow, ego), long.as_ref().map(|(f, e)| input(f, *e)));
                         }
                         let beside = crate::control::pilot::Beside {
                             long: long.as_ref().map(|(f, e)| (f, e)),
