@@ -694,6 +694,12 @@ pub struct DodgeConfig {
     /// configs written before the key: off).
     #[serde(default)]
     pub arrival_fall_ratio: f64,
+    /// With `arrival_fall_ratio` and where the object is seen: every candidate direction, on
+    /// either side, is ranked by how much of the push it commands (the brake on the vehicle's
+    /// velocity included) goes across the object's arrival, in place of the side rule and the
+    /// ranking by push strength (false, the value for configs written before the key).
+    #[serde(default)]
+    pub arrival_rank: bool,
     /// Keys that differ with one flow source, `[dodge.onnx]` and so on (see
     /// [`Config::for_flow`]): backing off gives an object seen early longer to pass, and
     /// takes the vehicle along the path of one seen late.
@@ -713,6 +719,7 @@ flow_source_keys! {
         backward_share: f64,
         backward_every_s: f64,
         arrival_fall_ratio: f64,
+        arrival_rank: bool,
     }
 }
 
@@ -1232,6 +1239,16 @@ impl Config {
                 range(concat!($p, ".backward_share"), g.backward_share, 0.0, 2.0)?;
                 nonneg(concat!($p, ".backward_every_s"), g.backward_every_s)?;
                 range(concat!($p, ".arrival_fall_ratio"), g.arrival_fall_ratio, 0.0, 5.0)?;
+                if g.arrival_rank && g.arrival_fall_ratio <= 0.0 {
+                    return Err(ConfigError::Invalid {
+                        key: concat!($p, ".arrival_rank"),
+                        value: "true".into(),
+                        fix: format!(
+                            "ranks by the arrival that {}.arrival_fall_ratio (0 here) gives: set that above 0 (0.7 for a throw arriving in about 0.6 s) or arrival_rank = false",
+                            $p
+                        ),
+                    });
+                }
             }};
         }
         per_source!(dodge_keys, dg, "dodge");
@@ -1588,6 +1605,11 @@ mod tests {
         assert!(e.contains("dodge.onnx.backward_share"), "{e}");
         let e = with("[dodge.onnx]\narrival_fall_ratio = -0.5").unwrap_err().to_string();
         assert!(e.contains("dodge.onnx.arrival_fall_ratio"), "{e}");
+        let e = with("[dodge.onnx]\narrival_rank = true").unwrap_err().to_string();
+        assert!(e.contains("dodge.onnx.arrival_rank") && e.contains("arrival_fall_ratio"), "{e}");
+        let ranked = with("[dodge.onnx]\narrival_rank = true\narrival_fall_ratio = 0.7").unwrap();
+        let onnx = ranked.for_flow(FlowKind::Onnx).dodge;
+        assert!(onnx.arrival_rank && !ranked.for_flow(FlowKind::Oracle).dodge.arrival_rank);
         let e = with("[dodge.onnx]\naccel_m_s2 = 2.0").unwrap_err().to_string();
         assert!(e.contains("accel_m_s2"), "{e}");
     }
@@ -1633,6 +1655,7 @@ mod tests {
             "rim_radii",
             "rim_outline",
             "arrival_fall_ratio",
+            "arrival_rank",
             "accumulate_frames",
             "baseline_frames",
             "oracle_for",
@@ -1661,7 +1684,7 @@ mod tests {
         assert!(!o.detector.velocity_from_track);
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));
-        assert_eq!(o.dodge.arrival_fall_ratio, 0.0);
+        assert_eq!((o.dodge.arrival_fall_ratio, o.dodge.arrival_rank), (0.0, false));
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);
         assert_eq!(o.flow.refit_search_px, 8.0);
         assert_eq!(o.free_space.baseline_frames, 1);

@@ -147,6 +147,10 @@ impl DodgePlanner {
     /// from them (or, when none does, those that keep the most) count as open, and a direction
     /// that backs off without keeping it is no candidate at all.
     ///
+    /// With `arrival_fall_ratio` and `arrival_rank`, where the object is seen: all candidates,
+    /// on either side, are ranked instead by how much of what they command goes across the
+    /// object's arrival (the openness, memory and geofence tests stay as they are).
+    ///
     /// `frame_ahead_m`: passing a near frame (a hole in a wall), how far ahead its plane is.
     /// Within `frame_zone_m` of it, the rim is all around and the dodge goes straight back the
     /// way the vehicle came.
@@ -184,9 +188,12 @@ impl DodgePlanner {
         // reverse, the one whose first push (backing off if it may) goes more across the
         // object's arrival. Away from an object on a collision course, off its line of sight,
         // is along its path; its image motion is mostly its rise and fall.
-        let dir_img = match seen_at.filter(|_| self.cfg.arrival_fall_ratio > 0.0) {
-            Some(c) => {
-                let w = arrival_direction(&(rot * Vector3::new(c.x, c.y, 1.0)), self.cfg.arrival_fall_ratio);
+        let arrival = seen_at
+            .filter(|_| self.cfg.arrival_fall_ratio > 0.0)
+            .map(|c| arrival_direction(&(rot * Vector3::new(c.x, c.y, 1.0)), self.cfg.arrival_fall_ratio));
+        // With `arrival_rank` every direction is ranked below, either side: no side rule here.
+        let dir_img = match arrival.filter(|_| !self.cfg.arrival_rank) {
+            Some(w) => {
                 let across = |d: Vector2<f64>| {
                     let v = rot * Vector3::new(d.x, d.y, 0.0);
                     let a = self.push_accel(&if may_back { backing(v) } else { forward_only(v) });
@@ -240,10 +247,17 @@ impl DodgePlanner {
         // ahead, any move across the line of sight leaves its path, and the largest push leaves
         // it soonest (a vertical push gets less). Ties go by agreement with the preferred
         // direction; the rest keep their order.
+        // With `arrival_rank`: every direction by how much of what it commands (its push and
+        // the brake on the present velocity) goes across the object's arrival, which is how
+        // far, to first order, the manoeuvre takes the vehicle off the object's path.
         let preferred = candidates[0];
+        let ranked_by = arrival.filter(|_| self.cfg.arrival_rank);
         let key = |v: &Vector3<f64>| {
             let agree = v.dot(&preferred);
-            if agree > -1e-6 {
+            if let Some(w) = ranked_by {
+                let a = self.push_with_brake(v, &state.velocity_ned_m_s);
+                -((a - w * a.dot(&w)).norm() + 1e-3 * agree)
+            } else if agree > -1e-6 {
                 -(self.push_accel(v).norm() + 1e-3 * agree)
             } else {
                 0.0
@@ -507,6 +521,78 @@ mod tests {
         // Unknown where the object is seen: as without the key.
         let unseen = on.plan_ned(image_direction(&seen, &motion), &motion, &state, &Surroundings::new(&fence));
         assert!((unseen - before).norm() < 1e-9, "{unseen:?}");
+    }
+
+    #[test]
+    fn with_arrival_rank_the_dodge_is_the_direction_whose_push_goes_most_across_the_arrival() {
+        let cfg = DodgeConfig {
+            arrival_fall_ratio: 0.7,
+            ..crate::config::Config::default_config().dodge
+        };
+        let flip = DodgePlanner::new(cfg.clone());
+        let ranked = DodgePlanner::new(DodgeConfig {
+            arrival_rank: true,
+            ..cfg.clone()
+        });
+        let (hover, fence) = hovering_north_in_open_space();
+        // Flying north at 1.5 m/s as well: the brake takes part of the push.
+        let cruising = VehicleState {
+            velocity_ned_m_s: Vector3::new(1.5, 0.0, 0.0),
+            ..hover
+        };
+        let motion = Vector2::new(0.0, -1.0);
+        // Seen ahead-left at 27 degrees, straight ahead, and ahead-right and high.
+        for (state, seen) in [(hover, -0.5), (cruising, -0.5), (cruising, 0.0), (hover, 0.4)]
+            .map(|(s, x): (VehicleState, f64)| (s, Vector2::new(x, -0.1 * x.abs())))
+        {
+            let around = Surroundings::new(&fence).with_seen_at(seen);
+            let w = arrival_direction(&(state.pose().rot_world_from_camera() * Vector3::new(seen.x, seen.y, 1.0)), 0.7);
+            let across = |d: &Vector3<f64>| {
+                let a = ranked.push_with_brake(d, &state.velocity_ned_m_s);
+                (a - w * a.dot(&w)).norm()
+            };
+            let img = image_direction(&seen, &motion);
+            let (r, f) = (
+                ranked.plan_ned(img, &motion, &state, &around),
+                flip.plan_ned(img, &motion, &state, &around),
+            );
+            assert!(
+                across(&r) >= across(&f) - 1e-9,
+                "{seen:?}: ranked {r:?} ({}) against {f:?} ({})",
+                across(&r),
+                across(&f)
+            );
+            assert!(across(&r) > 0.9 * cfg.accel_m_s2, "{seen:?}: {r:?} only {}", across(&r));
+            // Unknown where the object is seen: as without either key.
+            let unseen = ranked.plan_ned(img, &motion, &state, &Surroundings::new(&fence));
+            let off = DodgePlanner::new(DodgeConfig {
+                arrival_fall_ratio: 0.0,
+                ..cfg.clone()
+            });
+            assert!((unseen - off.plan_ned(img, &motion, &state, &Surroundings::new(&fence))).norm() < 1e-9);
+        }
+        // Ahead-left and hovering: backing off to the object's side (the side rule's pick too),
+        // not away from it along its path.
+        let seen = Vector2::new(-0.5, 0.05);
+        let r = ranked.plan_ned(
+            image_direction(&seen, &motion),
+            &motion,
+            &hover,
+            &Surroundings::new(&fence).with_seen_at(seen),
+        );
+        assert!(r.y < -0.3 && r.x < -0.3, "{r:?}");
+        // The best side's end outside the fence margin: the next best that keeps it.
+        let near_west = Geofence {
+            min: Point3::new(-10.0, -0.3, -10.0),
+            ..fence
+        };
+        let r = ranked.plan_ned(
+            image_direction(&seen, &motion),
+            &motion,
+            &hover,
+            &Surroundings::new(&near_west).with_seen_at(seen),
+        );
+        assert!(r.y > -0.3, "kept inside the fence: {r:?}");
     }
 
     #[test]
