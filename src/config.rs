@@ -619,6 +619,12 @@ pub struct NavigatorConfig {
     /// value for configs written before the key: off, each alignment's own depth).
     #[serde(default)]
     pub frame_depth_memory_m: f64,
+    /// After a dodge, the settle before the next iteration takes the vehicle back to the
+    /// altitude it flew at before the dodge (within the altitude band), until within this, or
+    /// `align_timeout_s`; not where a remembered near point is in the way (0, the value for
+    /// configs written before the key: off, the settle stops where the dodge left it).
+    #[serde(default)]
+    pub resume_altitude_within_m: f64,
     /// Keys that differ with one flow source, `[navigator.onnx]` and so on (see
     /// [`Config::for_flow`]): the exploratory move makes the parallax that tells free space,
     /// and an estimator with more error needs more of it.
@@ -638,6 +644,7 @@ flow_source_keys! {
         explore_speed_x_m_s: f64,
         explore_speed_y_m_s: f64,
         frame_depth_memory_m: f64,
+        resume_altitude_within_m: f64,
     }
 }
 
@@ -1191,6 +1198,7 @@ impl Config {
                 nonneg(concat!($p, ".explore_speed_x_m_s"), n.explore_speed_x_m_s)?;
                 nonneg(concat!($p, ".explore_speed_y_m_s"), n.explore_speed_y_m_s)?;
                 range(concat!($p, ".frame_depth_memory_m"), n.frame_depth_memory_m, 0.0, 20.0)?;
+                range(concat!($p, ".resume_altitude_within_m"), n.resume_altitude_within_m, 0.0, 1.0)?;
             }};
         }
         per_source!(navigator_keys, n, "navigator");
@@ -1656,6 +1664,7 @@ mod tests {
             "rim_outline",
             "arrival_fall_ratio",
             "arrival_rank",
+            "resume_altitude_within_m",
             "accumulate_frames",
             "baseline_frames",
             "oracle_for",
@@ -1685,6 +1694,7 @@ mod tests {
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));
         assert_eq!((o.dodge.arrival_fall_ratio, o.dodge.arrival_rank), (0.0, false));
+        assert_eq!(o.navigator.resume_altitude_within_m, 0.0);
         assert!(o.flow.refit_sources.is_empty() && o.flow.refit_max_regions == 8);
         assert_eq!(o.flow.refit_search_px, 8.0);
         assert_eq!(o.free_space.baseline_frames, 1);

@@ -130,6 +130,9 @@ pub struct Navigator {
     retreats: u32,
     integral: f64,
     last_err: Option<(f64, f64)>,
+    /// The altitude flown at before the dodge that interrupted the iteration, while the
+    /// settle has yet to take the vehicle back to it (`resume_altitude_within_m`).
+    resume_altitude_m: Option<f64>,
     /// Completed iterations (explore/align/forward cycles).
     pub iterations: u32,
 }
@@ -156,6 +159,7 @@ impl Navigator {
             retreats: 0,
             integral: 0.0,
             last_err: None,
+            resume_altitude_m: None,
             iterations: 0,
         }
     }
@@ -164,10 +168,15 @@ impl Navigator {
         self.phase
     }
 
-    /// A higher-priority task (dodge) took over: start a fresh iteration afterwards.
-    pub fn interrupt(&mut self, now: f64) {
+    /// A higher-priority task (dodge) took over: start a fresh iteration afterwards. With
+    /// `resume_altitude_within_m`, the settle then goes back to the altitude of `state` at the
+    /// first step of the interruption (of the first of several dodges in a row).
+    pub fn interrupt(&mut self, now: f64, state: &VehicleState) {
         if self.phase != Phase::Done {
             self.phase = Phase::Settle { since: now };
+            if self.cfg.resume_altitude_within_m > 0.0 && self.resume_altitude_m.is_none() {
+                self.resume_altitude_m = Some(state.altitude_m());
+            }
         }
         self.kept = None;
         self.last_err = None;
@@ -248,7 +257,33 @@ impl Navigator {
             match self.phase {
                 Phase::Done => return Setpoint::hover(now),
                 Phase::Settle { since } => {
-                    if state.velocity_ned_m_s.norm() < c.settle_speed_m_s || now - since > c.settle_timeout_s {
+                    // After a dodge: back to the altitude flown before it, where no remembered
+                    // point is in the way (the dodge has just flown about that height).
+                    let mut target = state.position_ned_m.coords;
+                    let back_to = self
+                        .resume_altitude_m
+                        .map(|h| h.clamp(c.min_altitude_m, c.max_altitude_m))
+                        .filter(|h| {
+                            let drop = Vector3::new(0.0, 0.0, state.altitude_m() - h);
+                            memory.reach(&state.position_ned_m, &drop, c.memory_clearance_m) >= 1.0
+                        });
+                    let (at_height, timeout_s) = match back_to {
+                        Some(h) => {
+                            target.z = -h;
+                            ((state.altitude_m() - h).abs() <= c.resume_altitude_within_m, c.align_timeout_s)
+                        }
+                        None => (true, c.settle_timeout_s),
+                    };
+                    if (at_height && state.velocity_ned_m_s.norm() < c.settle_speed_m_s) || now - since > timeout_s {
+                        if let Some(h) = self.resume_altitude_m.take() {
+                            tracing::debug!(
+                                t = now,
+                                h = state.altitude_m(),
+                                before = h,
+                                reached = at_height,
+                                "settled after a dodge"
+                            );
+                        }
                         self.phase = if self.explore {
                             self.choose_explore_signs(state, memory);
                             Phase::Explore { since: now }
@@ -260,7 +295,7 @@ impl Navigator {
                     // Stop where the vehicle is: a position target that follows it, not a zero
                     // velocity, so ArduCopter drops the position its velocity control has been
                     // integrating (a stale one, after a dodge, pulls the vehicle across).
-                    return Setpoint::position(now, SetpointFrame::LocalNed, state.position_ned_m.coords, hold_yaw);
+                    return Setpoint::position(now, SetpointFrame::LocalNed, target, hold_yaw);
                 }
                 Phase::Explore { since } => {
                     let v = Vector3::new(0.0, self.sign[0] * c.explore_speed_x_m_s, self.sign[1] * c.explore_speed_y_m_s);
@@ -1007,7 +1042,7 @@ mod tests {
     fn settling_after_an_interrupt_holds_the_present_position_not_a_zero_velocity() {
         let cfg = Config::default_config().navigator;
         let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
-        nav.interrupt(0.0);
+        nav.interrupt(0.0, &state(0.0, 0.0));
         let mut s = state(0.0, 0.0);
         s.position_ned_m = Point3::new(2.0, 0.7, -1.4);
         s.velocity_ned_m_s = Vector3::new(0.0, 1.5, 0.0);
@@ -1020,5 +1055,61 @@ mod tests {
         s.position_ned_m.y += 0.07;
         let sp = nav.step(0.1, &s, None);
         assert_eq!(sp.position_m, Some(s.position_ned_m.coords));
+    }
+
+    #[test]
+    fn with_resume_altitude_within_m_the_settle_after_a_dodge_goes_back_to_the_altitude_before_it() {
+        let cfg = NavigatorConfig {
+            resume_altitude_within_m: 0.1,
+            ..Config::default_config().navigator
+        };
+        let before = state(0.0, 0.0); // at 1.2 m
+                                      // The dodge pushes up: interrupted at every step while it runs, from 1.2 m to 2.3 m.
+        let mut nav = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let mut s = before;
+        for (i, h) in [1.2, 1.5, 2.0, 2.3].iter().enumerate() {
+            s.position_ned_m.z = -h;
+            nav.interrupt(0.1 * i as f64, &s);
+        }
+        s.position_ned_m = Point3::new(0.5, 0.3, -2.3);
+        let sp = nav.step(0.5, &s, None);
+        assert!(matches!(nav.phase(), Phase::Settle { .. }));
+        let p = sp.position_m.expect("a position target");
+        assert!(
+            (p.z + 1.2).abs() < 1e-9 && p.x == 0.5 && p.y == 0.3,
+            "back down to 1.2 m where it is: {p:?}"
+        );
+        // At rest but not yet down: still settling; within 0.1 m of it: on to the exploration.
+        let sp = nav.step(0.6, &s, None);
+        assert!(matches!(nav.phase(), Phase::Settle { .. }) && sp.position_m.unwrap().z == -1.2);
+        s.position_ned_m.z = -1.25;
+        nav.step(0.7, &s, None);
+        assert!(matches!(nav.phase(), Phase::Explore { .. }), "{:?}", nav.phase());
+        // The next dodge starts from where that one left off: no altitude of before kept.
+        s.position_ned_m.z = -1.9;
+        nav.interrupt(1.0, &s);
+        s.position_ned_m.z = -2.4;
+        let sp = nav.step(1.1, &s, None);
+        assert_eq!(sp.position_m.unwrap().z, -1.9);
+        // Not past the altitude band: the band's top.
+        let mut high = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        let mut top = before;
+        top.position_ned_m.z = -(cfg.max_altitude_m + 0.3);
+        high.interrupt(0.0, &top);
+        top.position_ned_m.z = -(cfg.max_altitude_m + 0.6);
+        assert_eq!(high.step(0.5, &top, None).position_m.unwrap().z, -cfg.max_altitude_m);
+        // Something remembered below: the settle stays where it is, as without the key.
+        let mut blocked = Navigator::new(cfg.clone(), goal(), true, 0.0);
+        blocked.interrupt(0.0, &before);
+        s.position_ned_m = Point3::new(0.5, 0.3, -2.3);
+        s.velocity_ned_m_s = Vector3::new(0.0, 0.0, 0.5); // still slowing: settling
+        let mut memory = PointMemory::default();
+        memory.insert(0.0, Point3::new(0.5, 0.3, -1.7));
+        let sp = blocked.step_near(0.5, &s, None, &memory);
+        assert_eq!(sp.position_m, Some(s.position_ned_m.coords));
+        // Off: the settle stops where the dodge left the vehicle.
+        let mut off = Navigator::new(Config::default_config().navigator, goal(), true, 0.0);
+        off.interrupt(0.0, &before);
+        assert_eq!(off.step(0.5, &s, None).position_m, Some(s.position_ned_m.coords));
     }
 }

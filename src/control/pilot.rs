@@ -351,7 +351,7 @@ impl Pilot {
         let planned = match &mut self.planner {
             Planner::MinNav(nav) => {
                 if dodge_sp.is_some() {
-                    nav.interrupt(now);
+                    nav.interrupt(now, state);
                     None
                 } else {
                     Some(nav.step_near(now, state, free.as_ref(), &self.memory))
