@@ -15,13 +15,17 @@ fn the_throw_trace_reads_a_simulated_throw_and_its_dodge() {
         return;
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let plot = std::env::temp_dir().join(format!("minnav-throw-trace-{}.svg", std::process::id()));
     let sim = Command::new(BIN)
         .args(["sim", "--flow", "oracle", "--scenario"])
         .arg(root.join("scenarios/one-throw.toml"))
+        .arg("--plot")
+        .arg(&plot)
         .env("RUST_LOG", "minnav=debug")
         .env("NO_COLOR", "1")
         .output()
         .expect("running minnav sim");
+    let _ = std::fs::remove_file(&plot);
     assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
     let mut log = sim.stderr.clone();
     log.extend_from_slice(&sim.stdout);
