@@ -180,6 +180,11 @@ enum Cmd {
         /// its own. 0 keeps every other pair as it is
         #[arg(long, default_value_t = 0.0)]
         pass_fraction: f64,
+        /// Share of 3-D pairs with objects thrown at the camera as the closed loop's throws come
+        /// into view from afar: 0.1 to 0.15 m in radius, 1.6 to 5 m away, 2 to 5 m/s (the small
+        /// far objects a detector sees least). Drawn on its own. 0 keeps every other pair as it is
+        #[arg(long, default_value_t = 0.0)]
+        far_throw_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
         val_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
@@ -657,6 +662,7 @@ fn main() -> Result<()> {
             approach_fraction,
             cruise_fraction,
             pass_fraction,
+            far_throw_fraction,
             val_fraction,
             test_fraction,
             hfov_deg,
@@ -678,6 +684,7 @@ fn main() -> Result<()> {
                 approach_fraction,
                 cruise_fraction,
                 pass_fraction,
+                far_throw_fraction,
             };
             opts.validate()?;
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));

@@ -10,20 +10,23 @@
 # (half-motion-head) the run's folder under models/train and INIT (models/minnav_flow.onnx) the flow
 # model it starts from, HEAD (small) the head: small (model.MotionHead), wide
 # (model.WideMotionHead), warp or twin (model.WarpMotionHead, model.TwinMotionHead; a head of another kind in INIT is not loaded), CROP (256x192) the training
-# crops (validation is on whole frames), LR (1e-3) Adam's step size (a resume takes the new one).
+# crops (validation is on whole frames), LR (1e-3) Adam's step size (a resume takes the new one),
+# EXTRA (none) more data sets of datasets.sh to train on beside the four (far256: the closed
+# loop's throws seen from afar).
 # Export: scripts/train/export.py --checkpoint RUN/checkpoints/best.pt.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 B=target/release/minnav
 T=${THREADS:-2}
 . scripts/train/datasets.sh
-gen_data cruise256 approach256m creep256 pass256
+extra=(${EXTRA:-})
+gen_data cruise256 approach256m creep256 pass256 "${extra[@]}"
 run=models/train/${RUN:-half-motion-head}
 start=(--init-onnx "${INIT:-models/minnav_flow.onnx}")
 [ "${1:-}" = "--resume" ] && start=(--resume)
 crop=${CROP:-256x192}
 mkdir -p "$run"
 exec .venv-train/bin/python scripts/train/train.py --variant half --batch 8 --val-every 500 --val-count 200 --log-every 50 \
-    --run-dir "$run" --data data/cruise256 data/approach256m data/creep256 data/pass256 \
+    --run-dir "$run" --data data/cruise256 data/approach256m data/creep256 data/pass256 "${extra[@]/#/data/}" \
     --width "${crop%x*}" --height "${crop#*x}" --lr "${LR:-1e-3}" --threads "$T" --steps "${STEPS:-60000}" --motion \
     --motion-pos-weight "${POS_WEIGHT:-10}" --motion-head "${HEAD:-small}" "${start[@]}"

@@ -111,6 +111,11 @@ pub struct GenOptions {
     /// (`scene3d::PairKind::pass`); drawn on its own, the others keep the pairs they have at 0.
     #[serde(default)]
     pub pass_fraction: f64,
+    /// Share of 3-D pairs with objects thrown at the camera as the closed loop's throws come
+    /// into view from afar (`scene3d::PairKind::far`); drawn on its own, the others keep the
+    /// pairs they have at 0.
+    #[serde(default)]
+    pub far_throw_fraction: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -208,6 +213,9 @@ impl GenOptions {
         if !(0.0..=1.0).contains(&self.approach_fraction) {
             return bad(format!("--approach-fraction {}", self.approach_fraction), "must lie in [0, 1]");
         }
+        if !(0.0..=1.0).contains(&self.far_throw_fraction) {
+            return bad(format!("--far-throw-fraction {}", self.far_throw_fraction), "must lie in [0, 1]");
+        }
         let (v, t) = (self.val_fraction, self.test_fraction);
         if !(v >= 0.0 && t >= 0.0 && v + t < 1.0) {
             return bad(
@@ -269,6 +277,7 @@ impl GenOptions {
                     cruise: self.cruise_fraction > 0.0 && u >= self.creep_fraction && u < self.creep_fraction + self.cruise_fraction,
                     approach: self.approach_fraction > 0.0 && self.stream(index, 6).unit() < self.approach_fraction,
                     pass: self.pass_fraction > 0.0 && self.stream(index, 7).unit() < self.pass_fraction,
+                    far: self.far_throw_fraction > 0.0 && self.stream(index, 8).unit() < self.far_throw_fraction,
                 };
                 let (s, m) = scene3d::sample(&mut rng, self.width, self.height, self.hfov_deg, ss, kind);
                 motion = Some(format!("{m:?}").to_lowercase());
@@ -426,6 +435,7 @@ mod tests {
             approach_fraction: 0.0,
             cruise_fraction: 0.0,
             pass_fraction: 0.0,
+            far_throw_fraction: 0.0,
         }
     }
 
@@ -593,6 +603,39 @@ mod tests {
         }
         assert!((8..=26).contains(&cruise), "{cruise} of 40 cruise pairs at a share of 0.4");
         assert_eq!(kept, with.count - cruise, "the other pairs are unchanged");
+    }
+
+    #[test]
+    fn far_throw_pairs_take_their_share_and_leave_the_others_as_they_were() {
+        let base = opts(Kind::Sim, 40);
+        let with = GenOptions {
+            far_throw_fraction: 0.5,
+            ..base.clone()
+        };
+        let (mut far, mut changed, mut kept) = (0, 0, 0);
+        for i in 0..with.count {
+            let (s, _, _, e) = with.pair(i);
+            let (b, _, _, before) = base.pair(i);
+            if with.stream(i, 8).unit() < with.far_throw_fraction {
+                far += 1;
+                changed += usize::from(s.u != b.u || s.moving != b.moving);
+            } else {
+                kept += usize::from(before == e && s.u == b.u);
+            }
+        }
+        assert!((10..=30).contains(&far), "{far} of 40 far pairs at a share of 0.5");
+        // At 64x48 a ball 0.1 m across 5 m away covers about one pixel centre, and some lie
+        // behind scenery: not every far pair shows its object.
+        assert!(changed * 2 >= far, "{changed} of {far} far pairs differ from the plain ones");
+        assert_eq!(kept, with.count - far, "the other pairs are unchanged");
+        let e = GenOptions {
+            far_throw_fraction: 1.2,
+            ..base
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("--far-throw-fraction 1.2") && e.contains("[0, 1]"), "{e}");
     }
 
     #[test]

@@ -37,7 +37,7 @@ pub enum Move {
     /// and align phases between frames: static flow mostly under a pixel.
     Creep,
     /// The navigator's forward leg over one interval: 0.6 to 1.4 m/s straight ahead, level,
-    /// past static scenery only (unless the pair is also an approach pair). Far walls near the
+    /// past static scenery only (unless the pair is also an approach or far-throw pair). Far walls near the
     /// focus of expansion then make almost no flow, which an estimator must not mistake for
     /// motion.
     Cruise,
@@ -56,6 +56,10 @@ pub struct PairKind {
     /// one: the hole's rim, where the far scene shows behind the near wall, is static however
     /// much its flow differs from the wall's (where the scenario has a gap wall).
     pub pass: bool,
+    /// At least one moving object, all thrown at the camera as the closed loop's throws come
+    /// into view from afar: 0.1 to 0.15 m in radius (half an edge), 1.6 to 5 m away, at 2 to
+    /// 5 m/s (with `approach` or without it). The small far objects a detector sees least.
+    pub far: bool,
 }
 
 /// A camera position before a gap wall's hole (or up to 0.3 m into it), within 0.7 of the way
@@ -104,20 +108,23 @@ fn gauss(rng: &mut Rng) -> f64 {
 
 /// A moving ball or box somewhere in the first camera's view, and its displacement;
 /// `approach`: thrown at the camera (within about 8 degrees of the line of sight), as the
-/// closed loop's throws come, whose image grows where it is.
-fn moving_object(rng: &mut Rng, pose: &Pose, k: &Intrinsics, dt: f64, approach: bool) -> (Object, Vector3<f64>) {
+/// closed loop's throws come, whose image grows where it is; `far`: thrown so, and the size,
+/// distance and speed of the closed loop's throws seen from afar ([`PairKind::far`]). Each
+/// draws as many numbers either way, so the pairs that are not far stay as they were.
+fn moving_object(rng: &mut Rng, pose: &Pose, k: &Intrinsics, dt: f64, approach: bool, far: bool) -> (Object, Vector3<f64>) {
+    let approach = approach || far;
     let (c, r) = (rng.range(0.1, 0.9) * k.width as f64, rng.range(0.1, 0.9) * k.height as f64);
     let n = k.normalise(c, r);
-    let z = rng.range(0.7, 5.0);
+    let z = if far { rng.range(1.6, 5.0) } else { rng.range(0.7, 5.0) };
     let p = pose.position_ned_m + pose.camera_vec_to_world(&Vector3::new(n.x * z, n.y * z, z));
-    let size = rng.range(0.08, 0.3);
+    let size = if far { rng.range(0.1, 0.15) } else { rng.range(0.08, 0.3) };
     let random = Vector3::new(gauss(rng), gauss(rng), gauss(rng) * 0.5).normalize();
     let dir = if approach {
         ((pose.position_ned_m - p).normalize() + random * 0.15).normalize()
     } else {
         random
     };
-    let speed = rng.range(1.0, 9.0);
+    let speed = if far { rng.range(2.0, 5.0) } else { rng.range(1.0, 9.0) };
     let g = Vector3::new(0.0, 0.0, GRAVITY_M_S2);
     // At most MAX_OBJECT_STEP_M between the frames: faster objects over skipped frames would
     // leave the image and only add flow no estimator can match.
@@ -164,6 +171,7 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics, kind: PairKind) -> Setup {
         cruise,
         approach,
         pass,
+        far,
     } = kind;
     let cruise = cruise && !creep;
     let scenario = Scenario::generate(rng.next_u64());
@@ -289,14 +297,15 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics, kind: PairKind) -> Setup {
     }
     let pose_a = Pose::new(pos, att_a);
     let pose_b = Pose::new(pos_b, att_b);
+    let thrown = approach || far;
     let n_moving = if cruise {
-        usize::from(approach)
+        usize::from(thrown)
     } else {
-        [0usize, 0, 0, 0, 1, 1, 1, 2, 2, 3][rng.index(10)].max(usize::from(approach))
+        [0usize, 0, 0, 0, 1, 1, 1, 2, 2, 3][rng.index(10)].max(usize::from(thrown))
     };
     let mut moving = Vec::new();
     for _ in 0..n_moving {
-        let (o, d) = moving_object(rng, &pose_a, k, dt, approach);
+        let (o, d) = moving_object(rng, &pose_a, k, dt, approach, far);
         // Keep clear of the camera in both frames.
         let o_b = shifted(&o, d);
         if o.shape.distance(&pos) > 0.3 && o_b.shape.distance(&pos_b) > 0.3 {
@@ -395,6 +404,7 @@ mod tests {
         cruise: false,
         approach: true,
         pass: false,
+        far: false,
     };
 
     /// Nearest hit of the ray from `o` along `d` in `scene`: (ray parameter, object index).
@@ -493,6 +503,54 @@ mod tests {
         assert!(with_moving >= 12, "{with_moving} of 16 pairs with a moving object");
         // Without it the directions are random: some objects move away.
         assert!(random_shares.iter().any(|c| *c < 0.0), "{random_shares:?}");
+    }
+
+    #[test]
+    fn far_throw_pairs_throw_small_objects_at_the_camera_from_afar_at_the_closed_loops_speeds() {
+        let k = Intrinsics::from_hfov(64, 48, 80.0);
+        let far = PairKind {
+            far: true,
+            ..PairKind::default()
+        };
+        let (mut objects, mut plain_near_or_big) = (0, 0);
+        for seed in 0..24 {
+            let s = setup(&mut Rng::new(seed), &k, far);
+            assert!(
+                closing_shares(&s).iter().all(|c| *c > 0.85),
+                "seed {seed}: {:?}",
+                closing_shares(&s)
+            );
+            let cam = s.pose_a.position_ned_m;
+            let statics = s.scene_a.objects.len() - closing_shares(&s).len();
+            for (a, b) in s.scene_a.objects.iter().zip(&s.scene_b.objects).skip(statics) {
+                let r = match &a.shape {
+                    Shape::Sphere { r, .. } => *r,
+                    Shape::Obb { half, .. } => half.x,
+                    other => panic!("seed {seed}: a moving {other:?}"),
+                };
+                assert!((0.1..=0.15).contains(&r), "seed {seed}: radius {r}");
+                let range = (a.origin - cam).norm();
+                // 1.6 to 5 m along the optical axis, up to about 1.6 times that off it.
+                assert!((1.6..=8.5).contains(&range), "seed {seed}: {range} m away");
+                let fall = 0.5 * GRAVITY_M_S2 * s.dt_s * s.dt_s;
+                let speed = (b.origin - a.origin - Vector3::new(0.0, 0.0, fall)).norm() / s.dt_s;
+                assert!((1.99..=5.01).contains(&speed), "seed {seed}: {speed} m/s");
+                objects += 1;
+            }
+            // Without it, objects come as large as 0.3 m and as near as 0.7 m.
+            let plain = setup(&mut Rng::new(seed), &k, PairKind::default());
+            let n = plain.scene_a.objects.len() - closing_shares(&plain).len();
+            plain_near_or_big += plain.scene_a.objects[n..]
+                .iter()
+                .filter(|o| match &o.shape {
+                    Shape::Sphere { r, .. } => *r > 0.15,
+                    Shape::Obb { half, .. } => half.x > 0.15,
+                    _ => false,
+                })
+                .count();
+        }
+        assert!(objects >= 20, "{objects} far thrown objects in 24 pairs");
+        assert!(plain_near_or_big > 0, "no plain pair has an object over 0.15 m");
     }
 
     #[test]
