@@ -59,6 +59,17 @@ enum Cmd {
         /// Write every camera frame with overlays (free-space contour, threat box) as PNG here.
         #[arg(long)]
         frames: Option<PathBuf>,
+        /// Write the flight's frame pairs here as flow training data, in gen-data's layout
+        /// (frames, the renderer's exact flow, occlusion and moving-object masks, manifest.json;
+        /// a manifest another seed's flight wrote there is kept and extended): every
+        /// --pairs-every-th pair, and every pair with an object that moves on its own in view or,
+        /// where the flow has a motion head, with static pixels the head calls moving at the
+        /// detector's min_moving_prob (hard negatives)
+        #[arg(long)]
+        pairs: Option<PathBuf>,
+        /// With --pairs: keep every this-many-th pair besides those (0: only those)
+        #[arg(long, default_value_t = 10, requires = "pairs")]
+        pairs_every: usize,
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
@@ -405,6 +416,8 @@ fn main() -> Result<()> {
             depth_baseline,
             plot,
             frames,
+            pairs,
+            pairs_every,
             json,
             rec,
         } => {
@@ -414,10 +427,13 @@ fn main() -> Result<()> {
                     plot.display()
                 );
             }
+            // Pairs' ids: the seed, or a scenario file's texture seed.
+            let pair_seed = if scenario.is_some() { None } else { Some(seed) };
             let sc = match scenario {
                 Some(p) => Scenario::load(&p)?,
                 None => Scenario::generate(seed),
             };
+            let pair_seed = pair_seed.unwrap_or(sc.corridor.texture_seed);
             let method = if depth_baseline {
                 Method::DepthBaseline
             } else {
@@ -446,21 +462,52 @@ fn main() -> Result<()> {
                 None => None,
             };
             let handle = recorder.as_ref().map(|r| r.handle());
-            let res = if let Some(dir) = frames {
-                std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-                let mut writer = minnav::sim::frames::FrameWriter::new(dir);
-                let r = run_recorded(
-                    &sc,
-                    &cfg,
-                    method,
-                    Some(&mut |f, fl, fs, th| writer.write(f, fl, fs, th)),
-                    handle.as_ref(),
-                );
-                writer.finish()?;
-                r
+            let mut writer = match frames {
+                Some(dir) => {
+                    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+                    Some(minnav::sim::frames::FrameWriter::new(dir))
+                }
+                None => None,
+            };
+            let mut pair_writer = match &pairs {
+                Some(dir) => {
+                    std::fs::create_dir_all(dir).with_context(|| format!("--pairs: creating {}", dir.display()))?;
+                    let gate = match method {
+                        Method::MinNav { flow, .. } => cfg.for_flow(flow).detector.min_moving_prob,
+                        Method::DepthBaseline => 0.0,
+                    };
+                    // Without a gate (no motion head) no static pixel counts as called moving.
+                    let gate = if gate > 0.0 { gate as f32 } else { f32::INFINITY };
+                    Some(minnav::sim::pairs::PairWriter::new(dir.clone(), pairs_every, gate, pair_seed))
+                }
+                None => None,
+            };
+            let res = if writer.is_some() || pair_writer.is_some() {
+                let mut hook = |f: &minnav::sim::render::Frame,
+                                fl: Option<&minnav::flow::FlowField>,
+                                fs: Option<&minnav::perception::free_space::FreeSpace>,
+                                th: Option<&minnav::perception::detector::Threat>| {
+                    if let Some(w) = writer.as_mut() {
+                        w.write(f, fl, fs, th);
+                    }
+                    if let Some(w) = pair_writer.as_mut() {
+                        w.write(f, fl);
+                    }
+                };
+                run_recorded(&sc, &cfg, method, Some(&mut hook), handle.as_ref())
             } else {
                 run_recorded(&sc, &cfg, method, None, handle.as_ref())
             };
+            if let Some(w) = writer {
+                w.finish()?;
+            }
+            if let (Some(w), Some(dir)) = (pair_writer, &pairs) {
+                let source = format!("minnav sim, scenario {}, flow {} ({})", res.scenario, flow.name(), method.name());
+                let m = w
+                    .finish(cfg.camera.hfov_deg, source)
+                    .with_context(|| format!("--pairs {}", dir.display()))?;
+                eprintln!("pairs: {} listed in {}", m.pairs.len(), dir.join("manifest.json").display());
+            }
             drop(handle);
             let rec_stats = match recorder {
                 Some(r) => Some(r.finish()?),

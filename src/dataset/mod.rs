@@ -155,6 +155,10 @@ pub struct Manifest {
     pub channels: u32,
     /// Flow components over this magnitude mean "unknown" (Middlebury).
     pub unknown_above: f32,
+    /// Where the pairs come from when not from `options` (`minnav sim --pairs`: a closed-loop
+    /// flight's frames); absent for `gen-data`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<String>,
     pub pairs: Vec<PairEntry>,
 }
 
@@ -400,6 +404,7 @@ pub fn generate(out: &Path, opts: &GenOptions, threads: usize, progress: &(dyn F
         options: opts.clone(),
         channels: 1,
         unknown_above: crate::flow::flo::UNKNOWN_ABOVE,
+        source: None,
         pairs: entries
             .into_inner()
             .expect("lock")

@@ -4,6 +4,7 @@
 
 pub mod autopilot;
 pub mod frames;
+pub mod pairs;
 pub mod plot;
 pub mod render;
 pub mod response;
