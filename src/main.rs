@@ -471,14 +471,16 @@ fn main() -> Result<()> {
             };
             let mut pair_writer = match &pairs {
                 Some(dir) => {
-                    std::fs::create_dir_all(dir).with_context(|| format!("--pairs: creating {}", dir.display()))?;
                     let gate = match method {
                         Method::MinNav { flow, .. } => cfg.for_flow(flow).detector.min_moving_prob,
                         Method::DepthBaseline => 0.0,
                     };
                     // Without a gate (no motion head) no static pixel counts as called moving.
                     let gate = if gate > 0.0 { gate as f32 } else { f32::INFINITY };
-                    Some(minnav::sim::pairs::PairWriter::new(dir.clone(), pairs_every, gate, pair_seed))
+                    Some(
+                        minnav::sim::pairs::PairWriter::create(dir.clone(), pairs_every, gate, pair_seed)
+                            .with_context(|| format!("--pairs {}", dir.display()))?,
+                    )
                 }
                 None => None,
             };

@@ -122,6 +122,8 @@ pub struct GenOptions {
 pub enum DatasetError {
     #[error("gen-data: {what}. Fix: {fix}")]
     Invalid { what: String, fix: String },
+    #[error("{what}. Fix: {fix}")]
+    Folder { what: String, fix: String },
     #[error("cannot write {path}: {message}")]
     Write { path: String, message: String },
     #[error("cannot read {path}: {message}")]

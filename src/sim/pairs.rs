@@ -51,20 +51,39 @@ pub struct PairWriter {
 }
 
 impl PairWriter {
-    /// `every`: keep each pair whose index is a multiple of it too (0: only the pairs the
-    /// detector gets wrong or must see); `gate`: the motion head's probability at which a
-    /// static pixel counts as called moving; `seed`: the flight's, for the ids and splits.
-    pub fn new(dir: PathBuf, every: usize, gate: f32, seed: u64) -> Self {
-        Self {
+    /// Creates `dir` and reads a manifest a flight before wrote there (its pairs of other
+    /// seeds stay; this seed's are replaced), so a folder that cannot take the pairs is refused
+    /// before the flight. `every`: keep each pair whose index is a multiple of it too (0: only
+    /// the pairs the detector gets wrong or must see); `gate`: the motion head's probability at
+    /// which a static pixel counts as called moving; `seed`: the flight's, for the ids and splits.
+    pub fn create(dir: PathBuf, every: usize, gate: f32, seed: u64) -> Result<Self, DatasetError> {
+        std::fs::create_dir_all(&dir).map_err(|e| DatasetError::Write {
+            path: dir.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let prefix = format!("s{seed}-");
+        let entries = if dir.join("manifest.json").exists() {
+            let m = Manifest::load(&dir).map_err(|e| DatasetError::Folder {
+                what: format!("{e}"),
+                fix: format!(
+                    "give --pairs a folder of pairs `minnav sim --pairs` wrote, or an empty one (move {} away)",
+                    dir.join("manifest.json").display()
+                ),
+            })?;
+            m.pairs.into_iter().filter(|p| !p.id.starts_with(&prefix)).collect()
+        } else {
+            Vec::new()
+        };
+        Ok(Self {
             dir,
             every,
             gate,
             seed,
             prev: None,
             index: 0,
-            entries: Vec::new(),
+            entries,
             error: None,
-        }
+        })
     }
 
     /// The frame hook: `flow` is the estimator's flow from the previous frame to `frame`.
@@ -131,19 +150,13 @@ impl PairWriter {
         Ok(())
     }
 
-    /// Writes `manifest.json` (merged with one a flight before wrote there: pairs of other
-    /// seeds stay, this seed's are replaced) and returns it; the first error of the flight, if any.
+    /// Writes `manifest.json` (with the other seeds' pairs it held) and returns it; the first
+    /// error of the flight, if any.
     pub fn finish(self, hfov_deg: f64, source: String) -> Result<Manifest, DatasetError> {
         if let Some(e) = self.error {
             return Err(e);
         }
-        let prefix = format!("s{}-", self.seed);
-        let mut pairs: Vec<PairEntry> = match Manifest::load(&self.dir) {
-            Ok(m) => m.pairs.into_iter().filter(|p| !p.id.starts_with(&prefix)).collect(),
-            Err(_) if !self.dir.join("manifest.json").exists() => Vec::new(),
-            Err(e) => return Err(e),
-        };
-        pairs.extend(self.entries);
+        let pairs = self.entries;
         let (width, height) = self.prev.as_ref().map_or((0, 0), |f| (f.intrinsics.width, f.intrinsics.height));
         let manifest = Manifest {
             format: FORMAT.into(),
@@ -197,7 +210,7 @@ mod tests {
     fn fly(dir: &Path, every: usize, seed: u64, edit: &dyn Fn(&FlowField) -> FlowField) -> Manifest {
         let sc = Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/one-throw.toml")).unwrap();
         let cfg = Config::default_config();
-        let mut w = PairWriter::new(dir.to_path_buf(), every, 0.9, seed);
+        let mut w = PairWriter::create(dir.to_path_buf(), every, 0.9, seed).unwrap();
         let method = Method::MinNav {
             flow: FlowKind::Oracle,
             explore: true,
@@ -254,6 +267,10 @@ mod tests {
             moving_pairs
         );
         assert_eq!(m3.pairs.len(), first.len() + second.len());
+        // A folder whose manifest is not one is refused before any flight.
+        std::fs::write(dir.join("manifest.json"), "{").unwrap();
+        let e = PairWriter::create(dir.clone(), 0, 0.9, 3).err().expect("refused").to_string();
+        assert!(e.contains("manifest.json") && e.contains("Fix:"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
