@@ -176,6 +176,15 @@ impl Manifest {
             message: e.to_string(),
         })
     }
+
+    /// Writes `dir/manifest.json`.
+    pub fn save(&self, dir: &Path) -> Result<(), DatasetError> {
+        let p = dir.join("manifest.json");
+        std::fs::write(&p, serde_json::to_string_pretty(self).expect("serialisable")).map_err(|e| DatasetError::Write {
+            path: p.display().to_string(),
+            message: e.to_string(),
+        })
+    }
 }
 
 impl GenOptions {
@@ -414,11 +423,7 @@ pub fn generate(out: &Path, opts: &GenOptions, threads: usize, progress: &(dyn F
             .map(|e| e.expect("every pair written"))
             .collect(),
     };
-    let p = out.join("manifest.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&manifest).expect("serialisable")).map_err(|e| DatasetError::Write {
-        path: p.display().to_string(),
-        message: e.to_string(),
-    })?;
+    manifest.save(out)?;
     Ok(manifest)
 }
 

@@ -103,18 +103,24 @@ impl PairWriter {
     fn try_write(&mut self, a: &Frame, b: &Frame, flow: Option<&FlowField>) -> Result<(), DatasetError> {
         let k = &a.intrinsics;
         let n = k.width * k.height;
-        let truth = true_flow(a, b);
         let mask = moving_mask(a, b);
-        let moving: Vec<bool> = (0..n).map(|i| mask[i] && truth.known[i]).collect();
-        let n_moving = moving.iter().filter(|m| **m).count();
         let false_motion = flow
             .filter(|f| f.width == k.width && f.height == k.height && f.moving.len() == n)
             .map_or(0, |f| (0..n).filter(|&i| !mask[i] && f.moving[i] >= self.gate).count());
+        let sampled = self.every > 0 && self.index.is_multiple_of(self.every);
+        // The exact flow only for a pair that may be kept: a moving object's pixels with known
+        // flow are at most those of its mask.
+        if false_motion < MIN_PIXELS && !sampled && mask.iter().filter(|m| **m).count() < MIN_PIXELS {
+            return Ok(());
+        }
+        let truth = true_flow(a, b);
+        let moving: Vec<bool> = (0..n).map(|i| mask[i] && truth.known[i]).collect();
+        let n_moving = moving.iter().filter(|m| **m).count();
         let kept = if false_motion >= MIN_PIXELS {
             Kept::FalseMotion
         } else if n_moving >= MIN_PIXELS {
             Kept::Moving
-        } else if self.every > 0 && self.index.is_multiple_of(self.every) {
+        } else if sampled {
             Kept::Sampled
         } else {
             return Ok(());
@@ -182,11 +188,7 @@ impl PairWriter {
             source: Some(source),
             pairs,
         };
-        let p = self.dir.join("manifest.json");
-        std::fs::write(&p, serde_json::to_string_pretty(&manifest).expect("serialisable")).map_err(|e| DatasetError::Write {
-            path: p.display().to_string(),
-            message: e.to_string(),
-        })?;
+        manifest.save(&self.dir)?;
         Ok(manifest)
     }
 }
