@@ -20,33 +20,15 @@ fi
 cfg=$1 method=$2 out=$3
 shift 3
 [ -f "$cfg" ] || { echo "no config file $cfg: give the path of a TOML config (e.g. config/default.toml)" >&2; exit 2; }
-seeds=()
-for a in "$@"; do
-    if [[ $a =~ ^([0-9]+)\.\.([0-9]+)$ ]]; then
-        for ((s = BASH_REMATCH[1]; s < BASH_REMATCH[2]; s++)); do seeds+=("$s"); done
-    elif [[ $a =~ ^[0-9]+$ ]]; then
-        seeds+=("$a")
-    else
-        echo "bad seed '$a': give a seed (7) or a half-open range (0..100)" >&2
-        exit 2
-    fi
-done
 root="$(cd "$(dirname "$0")/.." && pwd)"
-bin="${MINNAV:-$root/target/release/minnav}"
-[ -x "$bin" ] || { echo "no $bin: build it first (cargo build --release)" >&2; exit 2; }
+. "$root/scripts/seed-args.sh"
+seed_args "$@"
+minnav_bin "$root"
 mkdir -p "$out"
-todo=()
-for s in "${seeds[@]}"; do
-    [ -s "$out/s$s.json" ] || todo+=("$s")
-done
-echo "${#seeds[@]} seeds, ${#todo[@]} to fly, ${JOBS:-$(nproc)} at a time" >&2
-start=$(date +%s)
-if [ ${#todo[@]} -gt 0 ]; then
-    printf '%s\n' "${todo[@]}" | xargs -P "${JOBS:-$(nproc)}" -I{} sh -c \
-        '"$0" bench --seeds {}..$(({} + 1)) --methods "$1" --config "$2" --threads 1 --json "$3/s{}.json.part" > "$3/s{}.out" 2>&1 && mv "$3/s{}.json.part" "$3/s{}.json" || echo "seed {} failed: see $3/s{}.out" >&2' \
-        "$bin" "$method" "$cfg" "$out"
-fi
-echo "wall time: $(($(date +%s) - start)) s" >&2
+todo_seeds "$out/s%s.json"
+fly_todo \
+    '"$0" bench --seeds {}..$(({} + 1)) --methods "$1" --config "$2" --threads 1 --json "$3/s{}.json.part" > "$3/s{}.out" 2>&1 && mv "$3/s{}.json.part" "$3/s{}.json" || echo "seed {} failed: see $3/s{}.out" >&2' \
+    "$bin" "$method" "$cfg" "$out"
 parts=()
 for s in "${seeds[@]}"; do
     [ -s "$out/s$s.json" ] || { echo "seed $s has no report in $out: not joined (run the same command again to fly it)" >&2; exit 1; }

@@ -1716,7 +1716,7 @@ mod tests {
         shipped.detector.onnx = Some(DetectorOverride {
             ignore_leaving_view: Some(true),
             track_every_blob: Some(true),
-            min_moving_prob: Some(0.99),
+            min_moving_prob: Some(0.998),
             ..Default::default()
         });
         shipped.memory.onnx = Some(MemoryOverride {

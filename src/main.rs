@@ -61,7 +61,8 @@ enum Cmd {
         frames: Option<PathBuf>,
         /// Write the flight's frame pairs here as flow training data, in gen-data's layout
         /// (frames, the renderer's exact flow, occlusion and moving-object masks, manifest.json;
-        /// a manifest another seed's flight wrote there is kept and extended): every
+        /// a manifest another seed's flight wrote there is kept and extended, so two flights
+        /// at once need folders of their own: scripts/train/closed-loop-pairs.sh): every
         /// --pairs-every-th pair, and every pair with an object that moves on its own in view or,
         /// where the flow has a motion head, with static pixels the head calls moving at the
         /// detector's min_moving_prob (hard negatives)

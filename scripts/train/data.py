@@ -88,8 +88,9 @@ def load_manifest(root):
 
 def load_split(root, split, limit=None, log=sys.stdout):
     """Decodes every pair of `split` into memory: list of (frames 6xHxW uint8, flow 2xHxW f32,
-    entry). The entry is the manifest's, plus "moving": the HxW bool mask of moving.png, or None."""
-    pairs = [p for p in load_manifest(root) if p["split"] == split]
+    entry). The entry is the manifest's, plus "moving": the HxW bool mask of moving.png, or None.
+    `split` "all" takes every pair (a folder of held-out flights, say)."""
+    pairs = [p for p in load_manifest(root) if split == "all" or p["split"] == split]
     if limit is not None:
         pairs = pairs[:limit]
     out = []

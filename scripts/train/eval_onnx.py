@@ -91,7 +91,7 @@ def main():
     a = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     a.add_argument("model")
     a.add_argument("data")
-    a.add_argument("--split", default="test")
+    a.add_argument("--split", default="test", help="train, val, test, or all (every pair of the manifest)")
     a.add_argument("--limit", type=int, default=None, help="first N pairs of the split")
     a.add_argument("--threads", type=int, default=1)
     a.add_argument("--sigma-gates", default="", help="comma-separated sigma gates in pixels, e.g. 2.5,4,6 (see above)")

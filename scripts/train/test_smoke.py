@@ -285,6 +285,13 @@ class Data(unittest.TestCase):
         with self.assertRaisesRegex(data.DataError, "truncated"):
             data.read_flo(p)
 
+    def test_split_all_takes_every_pair_of_the_manifest(self):
+        write_dataset(self.tmp, n_train=3, n_val=2)
+        ids = lambda split: [p[2]["id"] for p in data.load_split(self.tmp, split, log=None)]
+        self.assertEqual(len(ids("train")), 3)
+        self.assertEqual(len(ids("val")), 2)
+        self.assertEqual(sorted(ids("all")), sorted(ids("train") + ids("val")))
+
     def test_flips_keep_flow_consistent(self):
         # After any crop/flip, frame2 at (x + u, y + v) must equal frame1 at (x, y).
         write_dataset(self.tmp, n_train=4, n_val=1)
