@@ -371,6 +371,13 @@ pub struct DetectorConfig {
     /// more (0, the value for configs written before the key).
     #[serde(default)]
     pub moving_run_extra_frames: u32,
+    /// While a hole in a wall is being passed, a run of this many frames raises a threat in
+    /// place of `consecutive_frames` (0, the value for configs written before the key: as
+    /// elsewhere). A thrower behind the wall throws once the vehicle is in sight through the
+    /// hole, from a few metres: the rim all round leaves only the way back, and each frame the
+    /// confirmation waits is a frame less of it.
+    #[serde(default)]
+    pub passing_consecutive_frames: u32,
     /// A blob that continues a last frame's blob's run takes its unexplained image motion from
     /// the track of its centroid between the two frames (gyro rotation removed, then the part
     /// along the static epipolar direction), not from the mean of its flow (false, the value
@@ -462,6 +469,7 @@ flow_source_keys! {
         moving_grow_prob: f64,
         moving_run_prob: f64,
         moving_run_extra_frames: u32,
+        passing_consecutive_frames: u32,
         velocity_from_track: bool,
     }
 }
@@ -1162,6 +1170,12 @@ impl Config {
                     0.0,
                     10.0,
                 )?;
+                range(
+                    concat!($p, ".passing_consecutive_frames"),
+                    f64::from(d.passing_consecutive_frames),
+                    0.0,
+                    10.0,
+                )?;
             }};
         }
         per_source!(detector_keys, d, "detector");
@@ -1655,6 +1669,7 @@ mod tests {
             "moving_grow_prob",
             "moving_run_prob",
             "moving_run_extra_frames",
+            "passing_consecutive_frames",
             "velocity_from_track",
             "static_rejection_passing_only",
             "refit_",
@@ -1690,6 +1705,7 @@ mod tests {
         assert_eq!(o.detector.min_sigma_alone_px, 0.0);
         assert_eq!((o.detector.min_moving_prob, o.detector.moving_grow_prob), (0.0, 0.0));
         assert_eq!((o.detector.moving_run_prob, o.detector.moving_run_extra_frames), (0.0, 0));
+        assert_eq!(o.detector.passing_consecutive_frames, 0);
         assert!(!o.detector.velocity_from_track);
         assert!(!o.detector.static_rejection_passing_only);
         assert_eq!((o.dodge.rim_radii, o.dodge.rim_outline), (0.0, false));

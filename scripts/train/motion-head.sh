@@ -12,8 +12,8 @@
 # (model.WideMotionHead), warp or twin (model.WarpMotionHead, model.TwinMotionHead; a head of another kind in INIT is not loaded), CROP (256x192) the training
 # crops (validation is on whole frames), LR (1e-3) Adam's step size (a resume takes the new one),
 # EXTRA (none) more data sets of datasets.sh to train on beside the four (far256: the closed
-# loop's throws seen from afar), CLOSED_LOOP (none) a folder of closed-loop flights'
-# pairs (scripts/train/closed-loop-pairs.sh: one folder per seed inside, all trained on),
+# loop's throws seen from afar), CLOSED_LOOP (none) folders of closed-loop flights' pairs,
+# space-separated (scripts/train/closed-loop-pairs.sh: one folder per seed inside, all trained on),
 # REPEAT (1) how many times each of those folders is listed (its pairs weigh that many times).
 # Export: scripts/train/export.py --checkpoint RUN/checkpoints/best.pt.
 set -euo pipefail
@@ -28,11 +28,11 @@ start=(--init-onnx "${INIT:-models/minnav_flow.onnx}")
 [ "${1:-}" = "--resume" ] && start=(--resume)
 crop=${CROP:-256x192}
 flights=()
-if [ -n "${CLOSED_LOOP:-}" ]; then
-    seeds=("$CLOSED_LOOP"/s*/)
-    [ -d "${seeds[0]}" ] || { echo "CLOSED_LOOP=$CLOSED_LOOP has no seed folders: fly them with scripts/train/closed-loop-pairs.sh" >&2; exit 2; }
+for dir in ${CLOSED_LOOP:-}; do
+    seeds=("$dir"/s*/)
+    [ -d "${seeds[0]}" ] || { echo "CLOSED_LOOP: $dir has no seed folders: fly them with scripts/train/closed-loop-pairs.sh" >&2; exit 2; }
     for ((r = 0; r < ${REPEAT:-1}; r++)); do flights+=("${seeds[@]}"); done
-fi
+done
 mkdir -p "$run"
 exec .venv-train/bin/python scripts/train/train.py --variant half --batch 8 --val-every 500 --val-count 200 --log-every 50 \
     --run-dir "$run" --data data/cruise256 data/approach256m data/creep256 data/pass256 "${extra[@]/#/data/}" "${flights[@]}" \

@@ -222,6 +222,7 @@ impl Pilot {
         // is being passed.
         let passing = matches!(&self.planner, Planner::MinNav(n) if n.passing_frame());
         let images = images.filter(|_| passing || !self.detector.config().static_rejection_passing_only);
+        self.detector.set_passing(passing);
         let threat = self.detector.update_seen(for_detector, images, intrinsics, ego);
         // One frame: its own flow, derotated inside (the sum of one frame rounds the derotated
         // flow to f32 first).

@@ -577,6 +577,8 @@ pub struct DynamicDetector {
     last_t: Option<f64>,
     /// Bounding box of the newest frame's largest blob, confirmed or not.
     last_bbox: Option<[usize; 4]>,
+    /// Whether the vehicle is passing a hole in a wall (`passing_consecutive_frames`).
+    passing: bool,
 }
 
 impl DynamicDetector {
@@ -586,7 +588,14 @@ impl DynamicDetector {
             last: Vec::new(),
             last_t: None,
             last_bbox: None,
+            passing: false,
         }
+    }
+
+    /// Whether the vehicle is passing a hole in a wall from now on: runs then need
+    /// `passing_consecutive_frames` frames, where that is set.
+    pub fn set_passing(&mut self, passing: bool) {
+        self.passing = passing;
     }
 
     /// Bounding box (c0, r0, c1, r1) of the newest frame's candidate, before it is confirmed
@@ -676,7 +685,11 @@ impl DynamicDetector {
                 }
             })
             .collect();
-        let needed = |less_sure: bool| self.cfg.consecutive_frames + if less_sure { self.cfg.moving_run_extra_frames } else { 0 };
+        let frames = match self.cfg.passing_consecutive_frames {
+            n if n > 0 && self.passing => n,
+            _ => self.cfg.consecutive_frames,
+        };
+        let needed = |less_sure: bool| frames + if less_sure { self.cfg.moving_run_extra_frames } else { 0 };
         let dt = self.last_t.map(|t0| t - t0).filter(|dt| *dt > 1e-6);
         let velocity = |c: &Candidate, from: Option<usize>| match (self.cfg.velocity_from_track, from, dt, camera) {
             (true, Some(i), Some(dt), Some((k, ego))) => track_velocity(k, ego, self.last[i].centre_px, c.centre_px, dt),
@@ -844,6 +857,29 @@ mod tests {
             let got = det.update_all(blobs(&frame(i), &k, &EGO, &d), i as f64 * dt);
             assert_eq!(got.map(|t| t.image_velocity.y > 0.0), (i == 1).then_some(true));
         }
+    }
+
+    #[test]
+    fn with_passing_consecutive_frames_one_frame_fires_only_while_a_hole_is_passed() {
+        let cfg = Config::default_config();
+        assert_eq!(cfg.detector.passing_consecutive_frames, 0, "off by default");
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let mut one = cfg.detector.clone();
+        one.passing_consecutive_frames = 1;
+        let first = |d: &mut DynamicDetector| d.update(&flow_with_blob(0.0, Some((100, 60))), &k, &EGO);
+        // Passing a hole: the first frame fires.
+        let mut d = DynamicDetector::new(one.clone());
+        d.set_passing(true);
+        assert!(first(&mut d).is_some(), "one frame while passing");
+        // Not passing: two frames, as consecutive_frames says.
+        let mut d = DynamicDetector::new(one.clone());
+        assert!(first(&mut d).is_none(), "one frame elsewhere is not enough");
+        d.set_passing(true);
+        assert!(d.update(&flow_with_blob(0.05, Some((98, 60))), &k, &EGO).is_some());
+        // Off: passing changes nothing.
+        let mut d = DynamicDetector::new(cfg.detector.clone());
+        d.set_passing(true);
+        assert!(first(&mut d).is_none(), "the key off: two frames while passing too");
     }
 
     #[test]
