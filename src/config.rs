@@ -1732,7 +1732,7 @@ mod tests {
         shipped.detector.onnx = Some(DetectorOverride {
             ignore_leaving_view: Some(true),
             track_every_blob: Some(true),
-            min_moving_prob: Some(0.998),
+            min_moving_prob: Some(0.99),
             ..Default::default()
         });
         shipped.memory.onnx = Some(MemoryOverride {

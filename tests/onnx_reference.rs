@@ -2,8 +2,10 @@
 //!
 //! Fixture (`tests/fixtures/onnx_reference/`, written by the training side
 //! (`scripts/train/fixture.py`) from the checkpoint exported as `models/minnav_flow.onnx`; the
-//! same for the twin candidate under `tests/fixtures/onnx_reference_twin/` and the default, the
-//! twin fine-tuned on far throws, under `tests/fixtures/onnx_reference_twin_far/`): `frame1.png`, `frame2.png` (8-bit grayscale, sides
+//! same for the twin candidate under `tests/fixtures/onnx_reference_twin/`, the twin fine-tuned
+//! on far throws under `tests/fixtures/onnx_reference_twin_far/` and the default, that one
+//! fine-tuned on closed-loop flights, under `tests/fixtures/onnx_reference_twin_cl/`):
+//! `frame1.png`, `frame2.png` (8-bit grayscale, sides
 //! multiples of 32 so no padding enters), and PyTorch's output on them as `flow.flo`
 //! (flow_x, flow_y) and `sigma.flo` (sigma_x, sigma_y = exp(log_sigma)), and for a model with
 //! a motion head `moving.flo` (its probability of independent motion, then the logit). Until the model ships
@@ -40,12 +42,14 @@ fn on_fixture(fx: &Path, model: &Path) -> minnav::flow::FlowField {
 }
 
 /// Each model with a committed fixture: the flow network, the twin motion-head candidate
-/// (its fixture written with `fixture.py --from-onnx`, its checkpoint being gone) and the
-/// default, the twin fine-tuned on far throws (written from its checkpoint).
-const FIXTURES: [(&str, &str); 3] = [
+/// (its fixture written with `fixture.py --from-onnx`, its checkpoint being gone), the twin
+/// fine-tuned on far throws and the default, that one fine-tuned on closed-loop flights (both
+/// written from their checkpoints).
+const FIXTURES: [(&str, &str); 4] = [
     ("models/minnav_flow.onnx", "tests/fixtures/onnx_reference"),
     ("models/minnav_flow_motion_twin.onnx", "tests/fixtures/onnx_reference_twin"),
     ("models/minnav_flow_motion_twin_far.onnx", "tests/fixtures/onnx_reference_twin_far"),
+    ("models/minnav_flow_motion_twin_cl.onnx", "tests/fixtures/onnx_reference_twin_cl"),
 ];
 
 #[test]
@@ -111,7 +115,8 @@ fn equals_pytorch(model: &Path, fx: &Path) {
 /// The candidates with a motion head (`models/minnav_flow_motion.onnx`, models/MODEL_CARD.md "A
 /// motion head", `models/minnav_flow_motion_wide.onnx`, "A wider motion head", and
 /// `models/minnav_flow_motion_twin.onnx`, "A motion head with an encoder of its own", and
-/// `models/minnav_flow_motion_twin_far.onnx`, "The twin fine-tuned on far throws"): trained
+/// `models/minnav_flow_motion_twin_far.onnx`, "The twin fine-tuned on far throws", and
+/// `models/minnav_flow_motion_twin_cl.onnx`, "Closed-loop hard negatives"): trained
 /// with the shipped network frozen, their flow and sigma are the shipped model's, and their
 /// fifth channel reaches the flow field as probabilities.
 #[test]
@@ -123,6 +128,7 @@ fn the_motion_head_models_keep_the_shipped_flow_and_add_a_probability_of_motion(
         "minnav_flow_motion_wide.onnx",
         "minnav_flow_motion_twin.onnx",
         "minnav_flow_motion_twin_far.onnx",
+        "minnav_flow_motion_twin_cl.onnx",
     ] {
         let motion = root.join("models").join(name);
         if !(shipped.exists() && motion.exists()) {

@@ -48,7 +48,7 @@ pub const KEY_SIZE_MULTIPLE: &str = "minnav.size_multiple";
 
 #[derive(Debug, thiserror::Error)]
 pub enum OnnxError {
-    #[error("flow model {path} not found (looked in: {tried}). Fix: the repository ships models/minnav_flow_motion_twin_far.onnx (the default), models/minnav_flow_motion_twin.onnx and models/minnav_flow.onnx: run from the source tree or set flow.onnx_model_path to one, or use --flow dis (in the simulator also --flow oracle)")]
+    #[error("flow model {path} not found (looked in: {tried}). Fix: the repository ships models/minnav_flow_motion_twin_cl.onnx (the default), models/minnav_flow_motion_twin_far.onnx, models/minnav_flow_motion_twin.onnx and models/minnav_flow.onnx: run from the source tree or set flow.onnx_model_path to one, or use --flow dis (in the simulator also --flow oracle)")]
     ModelMissing { path: String, tried: String },
     #[error("ONNX Runtime not found; tried: {tried}. Fix: run scripts/setup-debian.sh (installs the onnxruntime wheel into .venv), or set ORT_DYLIB_PATH or flow.onnx_runtime_path to a libonnxruntime.so of ONNX Runtime 1.17 or newer")]
     RuntimeMissing { tried: String },
