@@ -371,11 +371,12 @@ pub struct DetectorConfig {
     /// more (0, the value for configs written before the key).
     #[serde(default)]
     pub moving_run_extra_frames: u32,
-    /// While a hole in a wall is being passed, a run of this many frames raises a threat in
-    /// place of `consecutive_frames` (0, the value for configs written before the key: as
-    /// elsewhere). A thrower behind the wall throws once the vehicle is in sight through the
-    /// hole, from a few metres: the rim all round leaves only the way back, and each frame the
-    /// confirmation waits is a frame less of it.
+    /// Within `dodge.frame_zone_m` of the plane of a hole in a wall being passed, a run of
+    /// this many frames raises a threat in place of `consecutive_frames` (0, the value for
+    /// configs written before the key: as elsewhere). A thrower behind the wall throws once
+    /// the vehicle is in sight through the hole, from a few metres: the rim all round leaves
+    /// only the way back, and each frame the confirmation waits is a frame less of it. A false
+    /// threat there backs the vehicle out the way it came.
     #[serde(default)]
     pub passing_consecutive_frames: u32,
     /// A blob that continues a last frame's blob's run takes its unexplained image motion from

@@ -222,7 +222,13 @@ impl Pilot {
         // is being passed.
         let passing = matches!(&self.planner, Planner::MinNav(n) if n.passing_frame());
         let images = images.filter(|_| passing || !self.detector.config().static_rejection_passing_only);
-        self.detector.set_passing(passing);
+        // Near the plane of a hole being passed, where a dodge goes straight back
+        // (`dodge.frame_zone_m`), a thrower behind the wall has just seen the vehicle.
+        let in_hole = match (&self.planner, self.history.back()) {
+            (Planner::MinNav(n), Some(s)) => n.frame_ahead_m(s).is_some_and(|f| f.abs() <= self.dodge.config().frame_zone_m),
+            _ => false,
+        };
+        self.detector.set_passing(in_hole);
         let threat = self.detector.update_seen(for_detector, images, intrinsics, ego);
         // One frame: its own flow, derotated inside (the sum of one frame rounds the derotated
         // flow to f32 first).
@@ -447,10 +453,9 @@ mod tests {
         assert_eq!(after.source, Source::Navigator);
     }
 
-    #[test]
-    fn passing_a_hole_a_threat_on_its_rim_is_not_dodged_with_rim_radii() {
-        // Free space 1.2 m ahead framed by a wall (a hole of radius 0.35 x 1.2 m): the
-        // navigator aligns and flies forward through it.
+    /// A pilot with `cfg` that has aligned to free space 1.2 m ahead framed by a wall (a hole
+    /// of radius 0.35 x 1.2 m) and flies forward through it, and the time it started to.
+    fn passing_a_hole(cfg: &Config) -> (Pilot, f64) {
         let hole = FreeSpace {
             t: 0.0,
             centre: Vector2::zeros(),
@@ -462,28 +467,33 @@ mod tests {
             threshold_px: 1.0,
             boundary_depth_m: Some(1.2),
         };
+        let mut p = pilot_with(cfg);
+        let mut t = 0.0;
+        while t < 10.0 && !matches!(p.phase(), Some(Phase::Forward { .. })) {
+            let free = FreeSpace { t, ..hole.clone() };
+            p.on_percept(
+                t,
+                &Percept {
+                    t,
+                    free: Some(free),
+                    ..Default::default()
+                },
+                &state(t),
+            );
+            p.step(t, &state(t));
+            t += 0.02;
+        }
+        assert!(matches!(p.phase(), Some(Phase::Forward { .. })), "{:?}", p.phase());
+        (p, t)
+    }
+
+    #[test]
+    fn passing_a_hole_a_threat_on_its_rim_is_not_dodged_with_rim_radii() {
         let passing = |radii: f64, outline: bool| {
             let mut cfg = Config::default_config();
             cfg.dodge.rim_radii = radii;
             cfg.dodge.rim_outline = outline;
-            let mut p = pilot_with(&cfg);
-            let mut t = 0.0;
-            while t < 10.0 && !matches!(p.phase(), Some(Phase::Forward { .. })) {
-                let free = FreeSpace { t, ..hole.clone() };
-                p.on_percept(
-                    t,
-                    &Percept {
-                        t,
-                        free: Some(free),
-                        ..Default::default()
-                    },
-                    &state(t),
-                );
-                p.step(t, &state(t));
-                t += 0.02;
-            }
-            assert!(matches!(p.phase(), Some(Phase::Forward { .. })), "{:?}", p.phase());
-            (p, t)
+            passing_a_hole(&cfg)
         };
         let threat_at = |t: f64, x: f64, y: f64| Percept {
             t,
@@ -515,6 +525,38 @@ mod tests {
                 "radii {radii}, outline {outline}, threat at {x}"
             );
         }
+    }
+
+    #[test]
+    fn in_the_plane_of_a_hole_one_frame_of_motion_is_a_threat_with_passing_consecutive_frames() {
+        // A moving blob (flow across the static direction, uncertain) on one frame, seen with
+        // the wall's plane 1.2 m ahead (where the forward leg starts) or 0.3 m ahead.
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let ego = EgoMotion::translating(Vector3::new(0.0, 0.0, 1.0));
+        let blob = |t| {
+            let mut f = FlowField::uniform(160, 120, t, 0.05, (0.0, 0.0), 0.1);
+            for r in 55..65 {
+                for c in 95..105 {
+                    f.v[r * 160 + c] = -12.0;
+                    f.sigma_u[r * 160 + c] = 3.0;
+                }
+            }
+            f
+        };
+        let first_frame_threat = |frames: u32, flown_m: f64| {
+            let mut cfg = Config::default_config();
+            cfg.detector.passing_consecutive_frames = frames;
+            let (mut p, t) = passing_a_hole(&cfg);
+            let at = VehicleState {
+                position_ned_m: Point3::new(2.0 + flown_m, 0.0, -1.2),
+                ..state(t)
+            };
+            p.step(t, &at);
+            p.perceive(&blob(t), &k, &ego).threat.is_some()
+        };
+        assert!(first_frame_threat(1, 0.9), "0.3 m from the plane: one frame");
+        assert!(!first_frame_threat(1, 0.0), "1.2 m from it: two frames, as elsewhere");
+        assert!(!first_frame_threat(0, 0.9), "the key off: two frames");
     }
 
     #[test]

@@ -577,7 +577,8 @@ pub struct DynamicDetector {
     last_t: Option<f64>,
     /// Bounding box of the newest frame's largest blob, confirmed or not.
     last_bbox: Option<[usize; 4]>,
-    /// Whether the vehicle is passing a hole in a wall (`passing_consecutive_frames`).
+    /// Whether the vehicle is in the plane of a hole in a wall it is passing
+    /// (`passing_consecutive_frames`).
     passing: bool,
 }
 
@@ -592,8 +593,9 @@ impl DynamicDetector {
         }
     }
 
-    /// Whether the vehicle is passing a hole in a wall from now on: runs then need
-    /// `passing_consecutive_frames` frames, where that is set.
+    /// Whether the vehicle is in the plane of a hole in a wall it is passing, from now on
+    /// (within `dodge.frame_zone_m` of it): runs then need `passing_consecutive_frames` frames,
+    /// where that is set.
     pub fn set_passing(&mut self, passing: bool) {
         self.passing = passing;
     }
