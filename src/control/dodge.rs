@@ -138,6 +138,12 @@ impl DodgePlanner {
         self.active
     }
 
+    /// Whether a frame being passed whose plane is `frame_ahead_m` ahead is within
+    /// `frame_zone_m`: the rim all around, a dodge goes straight back.
+    pub fn in_frame_zone(&self, frame_ahead_m: Option<f64>) -> bool {
+        frame_ahead_m.is_some_and(|f| f.abs() <= self.cfg.frame_zone_m)
+    }
+
     /// Turn an image-plane direction into NED for the current attitude, less any backward part.
     /// Candidates are its rotations by 45, 90, ... degrees in the image plane; those on the side
     /// away from the obstacle come first, the ones the autopilot pushes hardest in (horizontal
@@ -163,7 +169,7 @@ impl DodgePlanner {
             seen_at,
         } = *around;
         let ahead = heading_to_ned(&Vector3::x(), state.yaw());
-        if frame_ahead_m.is_some_and(|f| f.abs() <= self.cfg.frame_zone_m) {
+        if self.in_frame_zone(frame_ahead_m) {
             tracing::debug!(?frame_ahead_m, "dodge in a frame: straight back");
             return -ahead;
         }

@@ -225,10 +225,10 @@ impl Pilot {
         // Near the plane of a hole being passed, where a dodge goes straight back
         // (`dodge.frame_zone_m`), a thrower behind the wall has just seen the vehicle.
         let in_hole = match (&self.planner, self.history.back()) {
-            (Planner::MinNav(n), Some(s)) => n.frame_ahead_m(s).is_some_and(|f| f.abs() <= self.dodge.config().frame_zone_m),
+            (Planner::MinNav(n), Some(s)) => self.dodge.in_frame_zone(n.frame_ahead_m(s)),
             _ => false,
         };
-        self.detector.set_passing(in_hole);
+        self.detector.set_in_hole(in_hole);
         let threat = self.detector.update_seen(for_detector, images, intrinsics, ego);
         // One frame: its own flow, derotated inside (the sum of one frame rounds the derotated
         // flow to f32 first).

@@ -579,7 +579,7 @@ pub struct DynamicDetector {
     last_bbox: Option<[usize; 4]>,
     /// Whether the vehicle is in the plane of a hole in a wall it is passing
     /// (`passing_consecutive_frames`).
-    passing: bool,
+    in_hole: bool,
 }
 
 impl DynamicDetector {
@@ -589,15 +589,15 @@ impl DynamicDetector {
             last: Vec::new(),
             last_t: None,
             last_bbox: None,
-            passing: false,
+            in_hole: false,
         }
     }
 
     /// Whether the vehicle is in the plane of a hole in a wall it is passing, from now on
     /// (within `dodge.frame_zone_m` of it): runs then need `passing_consecutive_frames` frames,
     /// where that is set.
-    pub fn set_passing(&mut self, passing: bool) {
-        self.passing = passing;
+    pub fn set_in_hole(&mut self, in_hole: bool) {
+        self.in_hole = in_hole;
     }
 
     /// Bounding box (c0, r0, c1, r1) of the newest frame's candidate, before it is confirmed
@@ -688,7 +688,7 @@ impl DynamicDetector {
             })
             .collect();
         let frames = match self.cfg.passing_consecutive_frames {
-            n if n > 0 && self.passing => n,
+            n if n > 0 && self.in_hole => n,
             _ => self.cfg.consecutive_frames,
         };
         let needed = |less_sure: bool| frames + if less_sure { self.cfg.moving_run_extra_frames } else { 0 };
@@ -871,16 +871,16 @@ mod tests {
         let first = |d: &mut DynamicDetector| d.update(&flow_with_blob(0.0, Some((100, 60))), &k, &EGO);
         // Passing a hole: the first frame fires.
         let mut d = DynamicDetector::new(one.clone());
-        d.set_passing(true);
+        d.set_in_hole(true);
         assert!(first(&mut d).is_some(), "one frame while passing");
         // Not passing: two frames, as consecutive_frames says.
         let mut d = DynamicDetector::new(one.clone());
         assert!(first(&mut d).is_none(), "one frame elsewhere is not enough");
-        d.set_passing(true);
+        d.set_in_hole(true);
         assert!(d.update(&flow_with_blob(0.05, Some((98, 60))), &k, &EGO).is_some());
         // Off: passing changes nothing.
         let mut d = DynamicDetector::new(cfg.detector.clone());
-        d.set_passing(true);
+        d.set_in_hole(true);
         assert!(first(&mut d).is_none(), "the key off: two frames while passing too");
     }
 
