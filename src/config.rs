@@ -376,7 +376,9 @@ pub struct DetectorConfig {
     /// configs written before the key: as elsewhere). A thrower behind the wall throws once
     /// the vehicle is in sight through the hole, from a few metres: the rim all round leaves
     /// only the way back, and each frame the confirmation waits is a frame less of it. A false
-    /// threat there backs the vehicle out the way it came.
+    /// threat there backs the vehicle out the way it came. Once per hole: after a dodge in
+    /// that zone the key rests until a forward leg through a hole is flown to its end, since
+    /// the next approaches to the same hole see what the first saw.
     #[serde(default)]
     pub passing_consecutive_frames: u32,
     /// A blob that continues a last frame's blob's run takes its unexplained image motion from

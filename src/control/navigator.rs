@@ -135,6 +135,8 @@ pub struct Navigator {
     resume_altitude_m: Option<f64>,
     /// Completed iterations (explore/align/forward cycles).
     pub iterations: u32,
+    /// Forward legs through a near frame (a hole in a wall) flown to their end, past its plane.
+    frames_passed: u32,
 }
 
 /// Turn gives up waiting for the heading tolerance after this long.
@@ -161,6 +163,7 @@ impl Navigator {
             last_err: None,
             resume_altitude_m: None,
             iterations: 0,
+            frames_passed: 0,
         }
     }
 
@@ -213,6 +216,12 @@ impl Navigator {
             radius: hole.radius_m / z,
             outline: hole.outline.iter().filter_map(|p| seen(p).map(|(n, _)| n)).collect(),
         })
+    }
+
+    /// How many forward legs through a near frame (a hole in a wall) were flown to their end,
+    /// past its plane (not cut short by a dodge or a timeout).
+    pub fn frames_passed(&self) -> u32 {
+        self.frames_passed
     }
 
     /// Whether a forward move through a near frame (a hole in a wall) is under way.
@@ -374,6 +383,10 @@ impl Navigator {
                     let coast = state.velocity_ned_m_s.dot(&heading).max(0.0) * c.forward_coast_s;
                     let timeout_s = 2.0 * distance_m / c.forward_speed_m_s + 1.0;
                     if covered + coast >= distance_m || now - since >= timeout_s {
+                        let past_plane = self.pass_depth_m().is_some_and(|d| covered > d);
+                        if covered + coast >= distance_m && past_plane {
+                            self.frames_passed += 1;
+                        }
                         self.iterations += 1;
                         self.phase = Phase::Settle { since: now };
                         continue;

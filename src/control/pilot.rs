@@ -75,6 +75,10 @@ pub struct Pilot {
     memory: PointMemory,
     /// Recent vehicle states, to place near points with the pose their flow was seen from.
     history: VecDeque<VehicleState>,
+    /// A dodge was made in the plane of a hole being passed, with the navigator's
+    /// `frames_passed` then: `passing_consecutive_frames` rests until a hole is passed (once
+    /// per hole).
+    dodged_in_hole: Option<u32>,
 }
 
 /// How much vehicle state history the pilot keeps: more than a percept's latency.
@@ -112,6 +116,7 @@ impl Pilot {
             memory_cfg: cfg.memory.clone(),
             memory: PointMemory::confirming(cfg.memory.confirm_frames as usize, cfg.memory.confirm_window_s),
             history: VecDeque::new(),
+            dodged_in_hole: None,
         }
     }
 
@@ -224,8 +229,10 @@ impl Pilot {
         let images = images.filter(|_| passing || !self.detector.config().static_rejection_passing_only);
         // Near the plane of a hole being passed, where a dodge goes straight back
         // (`dodge.frame_zone_m`), a thrower behind the wall has just seen the vehicle.
+        // Once per hole: after a dodge there, the next approaches to the same hole see what
+        // the first saw, and a false frame would back the vehicle out again and again.
         let in_hole = match (&self.planner, self.history.back()) {
-            (Planner::MinNav(n), Some(s)) => self.dodge.in_frame_zone(n.frame_ahead_m(s)),
+            (Planner::MinNav(n), Some(s)) => self.dodge.in_frame_zone(n.frame_ahead_m(s)) && self.dodged_in_hole != Some(n.frames_passed()),
             _ => false,
         };
         self.detector.set_in_hole(in_hole);
@@ -325,6 +332,9 @@ impl Pilot {
                 };
                 self.dodge.on_threat(now, th, state, &around);
                 dodged = self.dodge.count > before;
+                if let (true, Planner::MinNav(n)) = (dodged && self.dodge.in_frame_zone(frame_ahead_m), &self.planner) {
+                    self.dodged_in_hole = Some(n.frames_passed());
+                }
                 if dodged {
                     tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, motion = ?th.image_velocity, ?hole, dir = ?self.dodge.active(), "dodge");
                 } else {
@@ -456,8 +466,16 @@ mod tests {
     /// A pilot with `cfg` that has aligned to free space 1.2 m ahead framed by a wall (a hole
     /// of radius 0.35 x 1.2 m) and flies forward through it, and the time it started to.
     fn passing_a_hole(cfg: &Config) -> (Pilot, f64) {
+        let mut p = pilot_with(cfg);
+        let t = approach_the_hole(&mut p, 0.0);
+        (p, t)
+    }
+
+    /// From `t` on, the pilot sees a hole ahead until its forward leg through it begins;
+    /// returns the time it began.
+    fn approach_the_hole(p: &mut Pilot, mut t: f64) -> f64 {
         let hole = FreeSpace {
-            t: 0.0,
+            t,
             centre: Vector2::zeros(),
             centre_px: [80.0, 60.0],
             area_fraction: 0.2,
@@ -467,9 +485,8 @@ mod tests {
             threshold_px: 1.0,
             boundary_depth_m: Some(1.2),
         };
-        let mut p = pilot_with(cfg);
-        let mut t = 0.0;
-        while t < 10.0 && !matches!(p.phase(), Some(Phase::Forward { .. })) {
+        let until = t + 10.0;
+        while t < until && !matches!(p.phase(), Some(Phase::Forward { .. })) {
             let free = FreeSpace { t, ..hole.clone() };
             p.on_percept(
                 t,
@@ -484,7 +501,7 @@ mod tests {
             t += 0.02;
         }
         assert!(matches!(p.phase(), Some(Phase::Forward { .. })), "{:?}", p.phase());
-        (p, t)
+        t
     }
 
     #[test]
@@ -527,22 +544,24 @@ mod tests {
         }
     }
 
+    /// 160x120 flow at `t` with a moving blob: flow across the static direction, uncertain.
+    fn moving_blob(t: f64) -> FlowField {
+        let mut f = FlowField::uniform(160, 120, t, 0.05, (0.0, 0.0), 0.1);
+        for r in 55..65 {
+            for c in 95..105 {
+                f.v[r * 160 + c] = -12.0;
+                f.sigma_u[r * 160 + c] = 3.0;
+            }
+        }
+        f
+    }
+
     #[test]
     fn in_the_plane_of_a_hole_one_frame_of_motion_is_a_threat_with_passing_consecutive_frames() {
         // A moving blob (flow across the static direction, uncertain) on one frame, seen with
         // the wall's plane 1.2 m ahead (where the forward leg starts) or 0.3 m ahead.
         let k = Intrinsics::from_hfov(160, 120, 80.0);
         let ego = EgoMotion::translating(Vector3::new(0.0, 0.0, 1.0));
-        let blob = |t| {
-            let mut f = FlowField::uniform(160, 120, t, 0.05, (0.0, 0.0), 0.1);
-            for r in 55..65 {
-                for c in 95..105 {
-                    f.v[r * 160 + c] = -12.0;
-                    f.sigma_u[r * 160 + c] = 3.0;
-                }
-            }
-            f
-        };
         let first_frame_threat = |frames: u32, flown_m: f64| {
             let mut cfg = Config::default_config();
             cfg.detector.passing_consecutive_frames = frames;
@@ -552,11 +571,52 @@ mod tests {
                 ..state(t)
             };
             p.step(t, &at);
-            p.perceive(&blob(t), &k, &ego).threat.is_some()
+            p.perceive(&moving_blob(t), &k, &ego).threat.is_some()
         };
         assert!(first_frame_threat(1, 0.9), "0.3 m from the plane: one frame");
         assert!(!first_frame_threat(1, 0.0), "1.2 m from it: two frames, as elsewhere");
         assert!(!first_frame_threat(0, 0.9), "the key off: two frames");
+    }
+
+    #[test]
+    fn passing_consecutive_frames_rests_after_a_dodge_in_the_plane_until_a_plane_is_passed() {
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        let ego = EgoMotion::translating(Vector3::new(0.0, 0.0, 1.0));
+        let mut cfg = Config::default_config();
+        cfg.detector.passing_consecutive_frames = 1;
+        let (mut p, t) = passing_a_hole(&cfg);
+        // The plane 0.3 m ahead (the leg starts 1.2 m before it).
+        let at = |t: f64, flown_m: f64| VehicleState {
+            position_ned_m: Point3::new(2.0 + flown_m, 0.0, -1.2),
+            ..state(t)
+        };
+        p.step(t, &at(t, 0.9));
+        let seen = p.perceive(&moving_blob(t), &k, &ego);
+        assert!(seen.threat.is_some(), "the first approach: one frame");
+        assert!(p.on_percept(t, &seen, &at(t, 0.9)), "dodged straight back");
+        // The dodge ends; the same hole is approached again.
+        let mut t = t;
+        while p.dodge.active().is_some() {
+            t += 0.02;
+            p.step(t, &state(t));
+        }
+        let t = approach_the_hole(&mut p, t);
+        // A frame without the blob first, so that each is a first frame.
+        let first_frame = |p: &mut Pilot, t: f64, flown_m: f64| {
+            let still = FlowField::uniform(160, 120, t - 0.05, 0.05, (0.0, 0.0), 0.1);
+            p.step(t - 0.05, &at(t - 0.05, flown_m));
+            assert!(p.perceive(&still, &k, &ego).threat.is_none());
+            p.step(t, &at(t, flown_m));
+            p.perceive(&moving_blob(t), &k, &ego).threat.is_some()
+        };
+        assert!(!first_frame(&mut p, t, 0.9), "after the dodge, in the same hole: two frames");
+        // This time the leg is flown to its end, past the plane; the next hole's plane: one
+        // frame again.
+        let end = 1.2 + cfg.navigator.forward_pass_beyond_m + 0.05;
+        p.step(t + 1.0, &at(t + 1.0, end));
+        assert!(!matches!(p.phase(), Some(Phase::Forward { .. })), "the leg is over");
+        let t = approach_the_hole(&mut p, t + 1.0);
+        assert!(first_frame(&mut p, t, 0.9), "a hole passed: one frame again");
     }
 
     #[test]
@@ -679,7 +739,7 @@ mod tests {
             (0..2)
                 .filter(|&i| {
                     let t = 0.05 * (i + 1) as f64;
-                    p.perceive_ablated(&quiet(t), &blob(t), parts, Beside::default(), &k, &ego)
+                    p.perceive_ablated(&quiet(t), &moving_blob(t), parts, Beside::default(), &k, &ego)
                         .threat
                         .is_some()
                 })
