@@ -739,7 +739,7 @@ mod tests {
             (0..2)
                 .filter(|&i| {
                     let t = 0.05 * (i + 1) as f64;
-                    p.perceive_ablated(&quiet(t), &moving_blob(t), parts, Beside::default(), &k, &ego)
+                    p.perceive_ablated(&quiet(t), &blob(t), parts, Beside::default(), &k, &ego)
                         .threat
                         .is_some()
                 })
