@@ -197,6 +197,12 @@ enum Cmd {
         /// far objects a detector sees least). Drawn on its own. 0 keeps every other pair as it is
         #[arg(long, default_value_t = 0.0)]
         far_throw_fraction: f64,
+        /// Share of 3-D pairs with one to three balls and boxes of the thrown objects' sizes and
+        /// textures lying still on the floor in view, as the closed loop's throws lie once they
+        /// land: static, however much they look like the thrown ones. Drawn on its own. 0 keeps
+        /// every other pair as it is
+        #[arg(long, default_value_t = 0.0)]
+        resting_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
         val_fraction: f64,
         #[arg(long, default_value_t = 0.1)]
@@ -713,6 +719,7 @@ fn main() -> Result<()> {
             cruise_fraction,
             pass_fraction,
             far_throw_fraction,
+            resting_fraction,
             val_fraction,
             test_fraction,
             hfov_deg,
@@ -735,6 +742,7 @@ fn main() -> Result<()> {
                 cruise_fraction,
                 pass_fraction,
                 far_throw_fraction,
+                resting_fraction,
             };
             opts.validate()?;
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));

@@ -12,6 +12,7 @@ gen_data() {
             chairs320) args=(--seed 7 --count 800 --width 320 --height 240 --kind chairs) ;;
             pass256) args=(--seed 13 --count 1200 --width 256 --height 192 --kind sim --pass-fraction 1.0 --creep-fraction 0.3 --cruise-fraction 0.3 --approach-fraction 0.3) ;;
             far256) args=(--seed 14 --count 2000 --width 256 --height 192 --kind sim --far-throw-fraction 0.7 --creep-fraction 0.3 --cruise-fraction 0.4) ;;
+            rest256) args=(--seed 15 --count 1500 --width 256 --height 192 --kind sim --resting-fraction 0.7 --creep-fraction 0.3 --cruise-fraction 0.4 --approach-fraction 0.3) ;;
             *) echo "datasets.sh: no data set named $name" >&2; return 1 ;;
         esac
         [ -d "data/$name" ] || "$B" gen-data --out "data/$name" "${args[@]}" --threads "$T"

@@ -12,7 +12,7 @@
 # (model.WideMotionHead), warp or twin (model.WarpMotionHead, model.TwinMotionHead; a head of another kind in INIT is not loaded), CROP (256x192) the training
 # crops (validation is on whole frames), LR (1e-3) Adam's step size (a resume takes the new one),
 # EXTRA (none) more data sets of datasets.sh to train on beside the four (far256: the closed
-# loop's throws seen from afar), CLOSED_LOOP (none) folders of closed-loop flights' pairs,
+# loop's throws seen from afar; rest256: balls and boxes lying still on the floor, as landed throws), CLOSED_LOOP (none) folders of closed-loop flights' pairs,
 # space-separated (scripts/train/closed-loop-pairs.sh: one folder per seed inside, all trained on),
 # REPEAT (1) how many times each of those folders is listed (its pairs weigh that many times).
 # Export: scripts/train/export.py --checkpoint RUN/checkpoints/best.pt.

@@ -116,6 +116,11 @@ pub struct GenOptions {
     /// pairs they have at 0.
     #[serde(default)]
     pub far_throw_fraction: f64,
+    /// Share of 3-D pairs with one to three balls and boxes of the thrown objects' sizes and
+    /// textures lying still on the floor (`scene3d::PairKind::resting`), as the closed loop's
+    /// throws lie once they land; drawn on its own, the others keep the pairs they have at 0.
+    #[serde(default)]
+    pub resting_fraction: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -231,6 +236,9 @@ impl GenOptions {
         if !(0.0..=1.0).contains(&self.far_throw_fraction) {
             return bad(format!("--far-throw-fraction {}", self.far_throw_fraction), "must lie in [0, 1]");
         }
+        if !(0.0..=1.0).contains(&self.resting_fraction) {
+            return bad(format!("--resting-fraction {}", self.resting_fraction), "must lie in [0, 1]");
+        }
         let (v, t) = (self.val_fraction, self.test_fraction);
         if !(v >= 0.0 && t >= 0.0 && v + t < 1.0) {
             return bad(
@@ -293,6 +301,7 @@ impl GenOptions {
                     approach: self.approach_fraction > 0.0 && self.stream(index, 6).unit() < self.approach_fraction,
                     pass: self.pass_fraction > 0.0 && self.stream(index, 7).unit() < self.pass_fraction,
                     far: self.far_throw_fraction > 0.0 && self.stream(index, 8).unit() < self.far_throw_fraction,
+                    resting: self.resting_fraction > 0.0 && self.stream(index, 9).unit() < self.resting_fraction,
                 };
                 let (s, m) = scene3d::sample(&mut rng, self.width, self.height, self.hfov_deg, ss, kind);
                 motion = Some(format!("{m:?}").to_lowercase());
@@ -448,6 +457,7 @@ mod tests {
             cruise_fraction: 0.0,
             pass_fraction: 0.0,
             far_throw_fraction: 0.0,
+            resting_fraction: 0.0,
         }
     }
 
@@ -648,6 +658,45 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("--far-throw-fraction 1.2") && e.contains("[0, 1]"), "{e}");
+    }
+
+    #[test]
+    fn resting_pairs_take_their_share_mark_nothing_moving_and_leave_the_others_as_they_were() {
+        let base = GenOptions {
+            cruise_fraction: 1.0,
+            ..opts(Kind::Sim, 40)
+        };
+        let with = GenOptions {
+            resting_fraction: 0.5,
+            ..base.clone()
+        };
+        let (mut resting, mut changed, mut kept) = (0, 0, 0);
+        for i in 0..with.count {
+            let (s, _, _, e) = with.pair(i);
+            let (b, _, _, before) = base.pair(i);
+            if with.stream(i, 9).unit() < with.resting_fraction {
+                resting += 1;
+                changed += usize::from(s.frame1 != b.frame1);
+                // Cruise pairs have no moving object: what was added lies still.
+                assert!(s.moving.iter().all(|m| !m), "pair {i}: nothing moves");
+            } else {
+                kept += usize::from(before == e && s.u == b.u);
+            }
+        }
+        assert!((10..=30).contains(&resting), "{resting} of 40 resting pairs at a share of 0.5");
+        assert!(
+            changed * 3 >= resting,
+            "{changed} of {resting} resting pairs differ from the plain ones"
+        );
+        assert_eq!(kept, with.count - resting, "the other pairs are unchanged");
+        let e = GenOptions {
+            resting_fraction: -0.1,
+            ..base
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("--resting-fraction -0.1") && e.contains("[0, 1]"), "{e}");
     }
 
     #[test]

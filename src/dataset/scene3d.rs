@@ -60,6 +60,10 @@ pub struct PairKind {
     /// into view from afar: 0.1 to 0.15 m in radius (half an edge), 1.6 to 5 m away, at 2 to
     /// 5 m/s (with `approach` or without it). The small far objects a detector sees least.
     pub far: bool,
+    /// One to three balls and boxes of the thrown objects' sizes and textures lying still on
+    /// the floor, below points in the first camera's view, as the closed loop's throws lie once
+    /// they land: not moving, however much they look like what is thrown.
+    pub resting: bool,
 }
 
 /// A camera position before a gap wall's hole (or up to 0.3 m into it), within 0.7 of the way
@@ -152,6 +156,35 @@ fn moving_object(rng: &mut Rng, pose: &Pose, k: &Intrinsics, dt: f64, approach: 
     )
 }
 
+/// A ball or box as [`moving_object`] draws one, lying still on the floor where the ray of a
+/// point in the lower part of the first camera's view meets it within 5 m, inside the corridor and in
+/// sight of the camera (of up to four such points, the first; else the last on the floor, else below
+/// where it was drawn: `PairKind::resting`).
+fn resting_object(rng: &mut Rng, pose: &Pose, k: &Intrinsics, scene: &Scene) -> Object {
+    let (o, _) = moving_object(rng, pose, k, FRAME_INTERVAL_S, false, false);
+    let half_h = match o.shape {
+        Shape::Sphere { r, .. } => r,
+        Shape::Obb { half, .. } => half.z,
+        _ => 0.0,
+    };
+    let cam = pose.position_ned_m;
+    // NED: the floor is z = 0, so the centre lies half its height above it.
+    let mut at = Point3::new(o.origin.x, o.origin.y, -half_h);
+    for _ in 0..4 {
+        let n = k.normalise(rng.range(0.1, 0.9) * k.width as f64, rng.range(0.6, 0.95) * k.height as f64);
+        let ray = pose.camera_vec_to_world(&Vector3::new(n.x, n.y, 1.0));
+        let t = (-half_h - cam.z) / ray.z;
+        if ray.z > 1e-6 && t * ray.norm() <= 5.0 {
+            at = cam + ray * t;
+            // Inside the corridor (not behind its walls) and in sight.
+            if scene.distance(&at).0 > 0.5 * half_h && scene.line_of_sight(&cam, &at) {
+                break;
+            }
+        }
+    }
+    shifted(&o, at - o.origin)
+}
+
 fn shifted(o: &Object, d: Vector3<f64>) -> Object {
     let mut o = o.clone();
     match &mut o.shape {
@@ -172,6 +205,7 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics, kind: PairKind) -> Setup {
         approach,
         pass,
         far,
+        resting,
     } = kind;
     let cruise = cruise && !creep;
     let scenario = Scenario::generate(rng.next_u64());
@@ -312,6 +346,15 @@ pub fn setup(rng: &mut Rng, k: &Intrinsics, kind: PairKind) -> Setup {
             moving.push((o, o_b));
         }
     }
+    // Drawn last: the pairs that are not resting stay as they were.
+    if resting {
+        for _ in 0..1 + rng.index(3) {
+            let o = resting_object(rng, &pose_a, k, &scene);
+            if o.shape.distance(&pos) > 0.3 && o.shape.distance(&pos_b) > 0.3 {
+                scene.objects.push(o);
+            }
+        }
+    }
     let mut scene_b = scene.clone();
     for (o, o_b) in moving {
         scene.objects.push(o);
@@ -405,6 +448,7 @@ mod tests {
         approach: true,
         pass: false,
         far: false,
+        resting: false,
     };
 
     /// Nearest hit of the ray from `o` along `d` in `scene`: (ray parameter, object index).
@@ -591,6 +635,44 @@ mod tests {
         }
         assert!(walled >= 12, "{walled} of 24 pairs before a hole");
         assert!(through * 10 >= walled * 7, "{through} of {walled} look through the hole");
+    }
+
+    #[test]
+    fn resting_pairs_add_still_balls_and_boxes_on_the_floor_that_are_not_moving() {
+        // At 160x120: at 64x48 a far small object covers no pixel centre.
+        let k = Intrinsics::from_hfov(160, 120, 80.0);
+        // Cruise: no moving object, so every object added is a resting one.
+        let plain = PairKind {
+            cruise: true,
+            ..PairKind::default()
+        };
+        let resting = PairKind { resting: true, ..plain };
+        let (mut added, mut seen) = (0, 0);
+        for seed in 0..16 {
+            let s = setup(&mut Rng::new(seed), &k, resting);
+            let base = setup(&mut Rng::new(seed), &k, plain);
+            assert_eq!(s.pose_a.position_ned_m, base.pose_a.position_ned_m, "seed {seed}: the same pose");
+            let n = base.scene_a.objects.len();
+            let extra = &s.scene_a.objects[n..];
+            assert!(extra.len() <= 3, "seed {seed}: {} added", extra.len());
+            added += extra.len();
+            for o in extra {
+                let half_h = match o.shape {
+                    Shape::Sphere { r, .. } => r,
+                    Shape::Obb { half, .. } => half.z,
+                    _ => panic!("seed {seed}: a resting {:?}", o.shape),
+                };
+                assert!((o.origin.z + half_h).abs() < 1e-9, "seed {seed}: on the floor ({})", o.origin.z);
+                assert_eq!(o.category, Category::Dynamic, "as a landed throw is");
+            }
+            assert!(closing_shares(&s).is_empty(), "seed {seed}: nothing moves");
+            let (sample, _) = super::sample(&mut Rng::new(seed), 160, 120, 80.0, 1, resting);
+            assert!(sample.moving.iter().all(|m| !m), "seed {seed}: no pixel is moving");
+            let g = geometry(&s.scene_a, &s.pose_a, &k, 0.0);
+            seen += usize::from(g.object.iter().any(|&o| o != u16::MAX && o as usize >= n));
+        }
+        assert!(added >= 16, "{added} objects over 16 pairs");
+        assert!(seen >= 8, "a resting object in view in {seen} of 16 pairs");
     }
 
     #[test]

@@ -182,6 +182,7 @@ impl PairWriter {
                 cruise_fraction: 0.0,
                 pass_fraction: 0.0,
                 far_throw_fraction: 0.0,
+                resting_fraction: 0.0,
             },
             channels: 1,
             unknown_above: UNKNOWN_ABOVE,
