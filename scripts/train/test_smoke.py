@@ -263,6 +263,32 @@ class Spearman(unittest.TestCase):
         self.assertAlmostEqual(eval_onnx.spearman(a, b), expect)
 
 
+class SumGates(unittest.TestCase):
+    def test_pair_counts_are_summed_per_gate_and_missing_gates_are_an_error(self):
+        import contextlib
+        import io
+
+        import sum_gates
+
+        line = "  motion probability over {g} on 25+ static pixels in {a} of {b} pairs, on 25+ moving-object pixels in {c} of {d} pairs; pixel precision 0.9, recall 0.8\n"
+        with tempfile.TemporaryDirectory() as tmp:
+            one, two, short = (os.path.join(tmp, n) for n in ("one.txt", "two.txt", "short.txt"))
+            with open(one, "w") as f:
+                f.write("header\n" + line.format(g=0.99, a=3, b=40, c=10, d=12) + line.format(g=0.998, a=1, b=40, c=9, d=12))
+            with open(two, "w") as f:
+                f.write(line.format(g=0.99, a=2, b=20, c=5, d=5) + line.format(g=0.998, a=0, b=20, c=5, d=5))
+            with open(short, "w") as f:
+                f.write(line.format(g=0.99, a=2, b=20, c=5, d=5))
+            out = io.StringIO()
+            with contextlib.redirect_stdout(out):
+                sum_gates.main([one, two])
+            self.assertIn("motion probability over 0.99: static in 5 of 60 pairs, moving object in 15 of 17 pairs", out.getvalue())
+            self.assertIn("motion probability over 0.998: static in 1 of 60 pairs, moving object in 14 of 17 pairs", out.getvalue())
+            with self.assertRaises(SystemExit) as e:
+                sum_gates.main([one, short])
+            self.assertIn("0.998", str(e.exception.code))
+
+
 class Data(unittest.TestCase):
     def setUp(self):
         self.tmp = tempfile.mkdtemp()
