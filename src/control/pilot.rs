@@ -332,8 +332,10 @@ impl Pilot {
                 };
                 self.dodge.on_threat(now, th, state, &around);
                 dodged = self.dodge.count > before;
-                if let (true, Planner::MinNav(n)) = (dodged && self.dodge.in_frame_zone(frame_ahead_m), &self.planner) {
-                    self.dodged_in_hole = Some(n.frames_passed());
+                if dodged && self.dodge.in_frame_zone(frame_ahead_m) {
+                    if let Planner::MinNav(n) = &self.planner {
+                        self.dodged_in_hole = Some(n.frames_passed());
+                    }
                 }
                 if dodged {
                     tracing::debug!(t = now, flow_t = th.t, centre = ?th.centre, motion = ?th.image_velocity, ?hole, dir = ?self.dodge.active(), "dodge");

@@ -162,11 +162,7 @@ fn moving_object(rng: &mut Rng, pose: &Pose, k: &Intrinsics, dt: f64, approach: 
 /// where it was drawn: `PairKind::resting`).
 fn resting_object(rng: &mut Rng, pose: &Pose, k: &Intrinsics, scene: &Scene) -> Object {
     let (o, _) = moving_object(rng, pose, k, FRAME_INTERVAL_S, false, false);
-    let half_h = match o.shape {
-        Shape::Sphere { r, .. } => r,
-        Shape::Obb { half, .. } => half.z,
-        _ => 0.0,
-    };
+    let half_h = o.shape.half_height();
     let cam = pose.position_ned_m;
     // NED: the floor is z = 0, so the centre lies half its height above it.
     let mut at = Point3::new(o.origin.x, o.origin.y, -half_h);
@@ -657,11 +653,12 @@ mod tests {
             assert!(extra.len() <= 3, "seed {seed}: {} added", extra.len());
             added += extra.len();
             for o in extra {
-                let half_h = match o.shape {
-                    Shape::Sphere { r, .. } => r,
-                    Shape::Obb { half, .. } => half.z,
-                    _ => panic!("seed {seed}: a resting {:?}", o.shape),
-                };
+                assert!(
+                    matches!(o.shape, Shape::Sphere { .. } | Shape::Obb { .. }),
+                    "seed {seed}: a resting {:?}",
+                    o.shape
+                );
+                let half_h = o.shape.half_height();
                 assert!((o.origin.z + half_h).abs() < 1e-9, "seed {seed}: on the floor ({})", o.origin.z);
                 assert_eq!(o.category, Category::Dynamic, "as a landed throw is");
             }

@@ -270,11 +270,7 @@ impl Scene {
             }
             let obj = &mut self.objects[th.object_index];
             let Some((t0, v0)) = th.launched else { continue };
-            let half_h = match obj.shape {
-                Shape::Sphere { r, .. } => r,
-                Shape::Obb { half, .. } => half.z,
-                _ => 0.0,
-            };
+            let half_h = obj.shape.half_height();
             // Ballistic until it lands, then it rests on the floor.
             let tt_land = {
                 // Solve from.z + v0.z s + g/2 s^2 = -half_h for s > 0.
@@ -307,6 +303,16 @@ impl Scene {
 }
 
 impl Shape {
+    /// Half the height of a ball or box (a thrown object): how far its centre lies above the
+    /// floor it rests on. 0 for the other shapes.
+    pub fn half_height(&self) -> f64 {
+        match *self {
+            Shape::Sphere { r, .. } => r,
+            Shape::Obb { half, .. } => half.z,
+            _ => 0.0,
+        }
+    }
+
     /// Nearest ray parameter `t > 0` of `o + t d` (d unit) hitting the surface.
     pub fn intersect(&self, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
         const EPS: f64 = 1e-6;
