@@ -1736,6 +1736,7 @@ mod tests {
             ignore_leaving_view: Some(true),
             track_every_blob: Some(true),
             min_moving_prob: Some(0.99),
+            passing_consecutive_frames: Some(1),
             ..Default::default()
         });
         shipped.memory.onnx = Some(MemoryOverride {
