@@ -10,7 +10,9 @@ flow gives a candidate, the first candidate of the detector, and each dodge star
 1.2 s, with the push and how much of it goes across the object's arrival. The arrival is the
 line of sight the dodge was planned on (camera looking along the heading, level), falling 0.7
 times its closing speed, as `dodge.arrival_fall_ratio` takes it (`across_los`: with no fall).
-The flight's outcome ends each log.
+The flight's outcome ends each log; where a thrown object hit the vehicle, a last line gives
+how long after the last throw before the end (the log's `time:` line) and how far from its
+launch point, horizontally, the hit was.
 
     RUST_LOG=minnav=debug target/release/minnav sim --seed 10 --flow onnx 2>&1 \\
         | scripts/throw-trace.py
@@ -78,6 +80,24 @@ def summarise(name, lines):
         for d in dodges or ["no dodge"]:
             print(f"    {d}")
     print(f"  {outcome}")
+    hit = hit_by_throw(lines, outcome)
+    if hit:
+        print(f"  hit {hit[0]:.2f} s after the throw at {hit[1]:.2f} s, {hit[2]:.2f} m from its launch point (horizontally)")
+
+
+def hit_by_throw(lines, outcome):
+    """For a collision with a thrown object: (seconds from the last throw before it to the hit,
+    that throw's time, horizontal distance from its launch point to the point of the hit)."""
+    m = re.search(r'"with":"dynamic".*"at":\[(-?[0-9.e-]+),(-?[0-9.e-]+),', outcome)
+    end = next((float(t.group(1)) for t in map(re.compile(r"^time: ([0-9.]+) s").match, reversed(lines)) if t), None)
+    if m is None or end is None:
+        return None
+    launches = [(num(l, "t"), num(l, "x"), num(l, "y")) for l in lines if ": thrown " in l]
+    launches = [th for th in launches if None not in th and th[0] <= end]
+    if not launches:
+        return None
+    t0, x, y = max(launches)
+    return end - t0, t0, math.hypot(float(m.group(1)) - x, float(m.group(2)) - y)
 
 
 def main():

@@ -8,10 +8,34 @@ use std::process::{Command, Stdio};
 
 const BIN: &str = env!("CARGO_BIN_EXE_minnav");
 
+/// Whether python3 is missing (the tests then say so and pass).
+fn no_python() -> bool {
+    let missing = Command::new("python3").arg("--version").output().is_err();
+    if missing {
+        eprintln!("SKIPPED: no python3 to run scripts/throw-trace.py");
+    }
+    missing
+}
+
+/// What scripts/throw-trace.py prints for `log` given on its standard input.
+fn trace(log: &[u8]) -> String {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut script = Command::new("python3")
+        .arg(root.join("scripts/throw-trace.py"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("running python3");
+    script.stdin.take().unwrap().write_all(log).unwrap();
+    let out = script.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
 #[test]
 fn the_throw_trace_reads_a_simulated_throw_and_its_dodge() {
-    if Command::new("python3").arg("--version").output().is_err() {
-        eprintln!("SKIPPED: no python3 to run scripts/throw-trace.py");
+    if no_python() {
         return;
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -29,17 +53,7 @@ fn the_throw_trace_reads_a_simulated_throw_and_its_dodge() {
     assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
     let mut log = sim.stderr.clone();
     log.extend_from_slice(&sim.stdout);
-    let mut script = Command::new("python3")
-        .arg(root.join("scripts/throw-trace.py"))
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("running python3");
-    script.stdin.take().unwrap().write_all(&log).unwrap();
-    let out = script.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let text = String::from_utf8(out.stdout).unwrap();
+    let text = trace(&log);
     assert!(text.contains("stdin: 1 throw(s)"), "{text}");
     // The detector sees the ball within a few frames of the throw, and the dodge follows.
     let after = |line: &str, key: &str| -> f64 {
@@ -64,4 +78,26 @@ fn the_throw_trace_reads_a_simulated_throw_and_its_dodge() {
     let across = after(dodge, "across the arrival");
     assert!(norm > 5.0 && across > 0.0 && across <= norm + 0.1, "{dodge}");
     assert!(text.contains("outcome: "), "{text}");
+}
+
+#[test]
+fn the_throw_trace_says_how_long_after_the_throw_and_how_far_from_its_launch_point_a_ball_hit() {
+    if no_python() {
+        return;
+    }
+    // Two throws; the ball of the second, launched at t = 10.5 from (7, 1), hits at (4, 5) at
+    // t = 11.25: 0.75 s after it, 5 m from its launch point.
+    let log = "DEBUG minnav::sim::scene: thrown t=2.0 x=3.0 y=0.0\n\
+               DEBUG minnav::sim::scene: thrown t=10.5 x=7.0 y=1.0\n\
+               outcome: failure ({\"outcome\":\"collision\",\"with\":\"dynamic\",\"motif\":\"dynamic\",\"at\":[4.0,5.0,1.5]})\n\
+               time: 11.25 s\n";
+    let text = trace(log.as_bytes());
+    assert!(text.contains("stdin: 2 throw(s)"), "{text}");
+    assert!(
+        text.contains("hit 0.75 s after the throw at 10.50 s, 5.00 m from its launch point"),
+        "{text}"
+    );
+    // A static obstacle hit after the same throws: no such line.
+    let text = trace(log.replace("\"with\":\"dynamic\"", "\"with\":\"static\"").as_bytes());
+    assert!(!text.contains("  hit "), "{text}");
 }
